@@ -1,0 +1,159 @@
+"""The one schema every door uses: a run's scenario, and a run's result row.
+
+``RunSpec`` is what one closed-loop run needs; ``RunResult`` is the row it
+produces (CSV and JSON alike). The batch spec (``espp_traffic.batch.spec``)
+expands into ``RunSpec`` objects; the CLI, the REST service and the dashboards
+read and write ``RunResult`` rows. Units are in the field names (``_m``,
+``_mps``, ``_mps2``, ``_s``, ``_rad``, ``_radps``, ``_1pm``); positions are in
+the planner's road frame (``y = 0`` at the right edge of the travel lanes).
+The full column list with meanings is in ``docs/results-schema.md``; a test
+checks that document against these models.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+Backend = Literal["harness", "sumo"]
+CutinKind = Literal["scripted", "sumo"]
+Status = Literal["ok", "error"]
+
+
+class ScenarioParams(BaseModel):
+    """Parameters of one cut-in scenario (defaults: the paper's scene)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    backend: Backend = "harness"
+    network: str = Field("paper", description="SUMO network name (sumo backend)")
+    cutin: CutinKind = Field("scripted", description="cut-in generator (sumo backend)")
+    ego_speed_mps: float = Field(30.0, ge=1.0, le=45.0, description="paper: 30 m/s")
+    cutter_rel_speed_mps: float = Field(
+        2.0, ge=-15.0, le=15.0, description="cutter speed minus ego speed; paper: +2"
+    )
+    gap_m: float | None = Field(
+        None,
+        ge=0.0,
+        le=60.0,
+        description="ego front to cutter rear when the cut-in starts; "
+        "None = one cutter body length (the paper's case)",
+    )
+    lat_speed_mps: float = Field(
+        2.0, gt=0.0, le=4.0, description="cutter's peak lateral speed (R157: 0.5-3)"
+    )
+    cutter_decel_mps2: float = Field(
+        7.0, ge=0.0, le=10.0, description="cutter's braking once in the ego lane"
+    )
+    mu: float = Field(0.75, ge=0.1, le=1.2, description="road friction; paper Table I: 0.75")
+    traffic_vph: float = Field(
+        0.0, ge=0.0, le=2500.0, description="background traffic per travel lane (sumo)"
+    )
+    vehicle: str = Field("sedan", description="ego vehicle class")
+    cutter_vehicle: str = Field("sedan", description="cutter vehicle class")
+    sensor_range_m: float = Field(150.0, gt=5.0, le=500.0)
+    shoulder_width_m: float = Field(3.5, ge=2.0, le=5.0)
+    reaction_time_s: float = Field(
+        0.3, ge=0.0, le=2.0, description="automated system's reaction time before braking"
+    )
+    time_limit_s: float = Field(15.0, gt=0.0, le=120.0, description="after the cut-in starts")
+    sumo_step_s: float = Field(0.1, gt=0.0, le=1.0, description="SUMO step (sumo backend)")
+    planner_params: dict[str, float] = Field(default_factory=dict)
+
+
+class RunSpec(BaseModel):
+    """One run: an identity, a planner, a seed and the scenario."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    run_id: str = Field("run-0", pattern=r"^[A-Za-z0-9_.-]{1,64}$")
+    planner: str = "espp_apf"
+    seed: int = Field(0, ge=0, le=2**31 - 1)
+    scenario: ScenarioParams = Field(default_factory=ScenarioParams)
+
+
+class RunResult(BaseModel):
+    """One row of ``runs.csv``: identity, scenario, outcome, metrics, cost."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    # identity and scenario
+    run_id: str
+    planner: str
+    seed: int
+    backend: Backend
+    network: str
+    cutin: CutinKind
+    ego_speed_mps: float
+    cutter_rel_speed_mps: float
+    gap_m: float
+    lat_speed_mps: float
+    cutter_decel_mps2: float
+    mu: float
+    traffic_vph: float
+    vehicle: str
+    cutter_vehicle: str
+    sensor_range_m: float
+    shoulder_width_m: float
+    reaction_time_s: float
+    time_limit_s: float
+    # status
+    status: Status = "ok"
+    error: str = ""
+    end_reason: str = ""  # collision | standstill | left_pavement | time_limit | error
+    # outcome
+    collision: bool = False
+    collision_with: str = ""
+    collision_time_s: float | None = None
+    impact_speed_mps: float | None = None
+    sumo_collision: bool | None = None
+    safe_stop: bool = False
+    stop_x_m: float | None = None
+    stop_y_m: float | None = None
+    left_pavement: bool = False
+    time_to_stop_s: float | None = None
+    # the paper's metrics
+    avg_curvature_1pm: float | None = None
+    response_time_s: float | None = None
+    espp_triggered: bool = False
+    trigger_time_s: float | None = None
+    # dynamics
+    max_abs_steer_rad: float | None = None
+    max_abs_steer_rate_radps: float | None = None
+    max_abs_heading_rad: float | None = None
+    max_abs_lat_accel_mps2: float | None = None
+    max_abs_sideslip_rad: float | None = None
+    tyre_saturation_s: float | None = None
+    # safety
+    min_ttc_s: float | None = None
+    min_distance_m: float | None = None
+    # cut-in severity
+    cutin_gap_m: float | None = None
+    cutin_ttc_s: float | None = None
+    cutin_peak_lat_speed_mps: float | None = None
+    # cost
+    planner_step_p50_ms: float | None = None
+    planner_step_p99_ms: float | None = None
+    planner_step_max_ms: float | None = None
+    sim_time_s: float | None = None
+    wall_s: float | None = None
+
+    @classmethod
+    def columns(cls) -> list[str]:
+        return list(cls.model_fields)
+
+
+def scenario_columns(spec: RunSpec) -> dict[str, object]:
+    """The identity and scenario columns of a result row for ``spec``.
+
+    ``gap_m`` is resolved here so that the row always carries a number: the
+    default gap is one cutter body length.
+    """
+    from espp_traffic.vehicle.params import vehicle_params
+
+    sc = spec.scenario
+    gap = sc.gap_m if sc.gap_m is not None else vehicle_params(sc.cutter_vehicle).length_m
+    fields = {k: v for k, v in sc.model_dump().items() if k in RunResult.model_fields}
+    fields.update(run_id=spec.run_id, planner=spec.planner, seed=spec.seed, gap_m=gap)
+    return fields
