@@ -1,0 +1,70 @@
+"""What the closed loop needs from whatever owns the traffic around the ego.
+
+Two implementations: :class:`espp_traffic.harness.SceneWorld` (the paper's
+scene in plain Python) and :class:`espp_traffic.sim.world.SumoWorld` (SUMO
+through libsumo). The loop (:mod:`espp_traffic.loop`) drives either the same
+way. Time ``t_s`` is seconds since the takeover (``t_s = 0`` when the planner
+takes over the ego); all positions are in the planner frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+from espp_traffic.road import Road
+from espp_traffic.types import EgoState, ObstacleState
+
+
+@dataclass(slots=True)
+class CutinInfo:
+    """The cut-in's own severity, filled in by the world as it happens.
+
+    ``start_time_s``: when the cutter began to move laterally (None: not yet).
+    ``cross_time_s``: when its body first crossed into the ego's lane (its near
+    side passed the lane boundary), with the gap (ego front bumper to cutter
+    rear bumper, m) and time-to-collision (gap over closing speed; None when not
+    closing) at that moment. ``peak_lat_speed_mps``: the largest lateral speed
+    the cutter reached so far.
+    """
+
+    cutter_id: str = ""
+    start_time_s: float | None = None
+    cross_time_s: float | None = None
+    gap_at_cross_m: float | None = None
+    ttc_at_cross_s: float | None = None
+    peak_lat_speed_mps: float = 0.0
+
+
+class World(Protocol):
+    """Everything around the ego: the road, the other vehicles, the clock."""
+
+    road: Road
+
+    def start(self) -> EgoState:
+        """Prepare the run and return the ego's state at the takeover (``t_s = 0``)."""
+        ...
+
+    def obstacles(self, t_s: float) -> list[ObstacleState]:
+        """Every vehicle within sensor range of the ego at ``t_s`` (a control step)."""
+        ...
+
+    def advance(self, t_s: float, ego: EgoState) -> None:
+        """Move the world on to ``t_s``, with the ego at ``ego``."""
+        ...
+
+    def cutin(self) -> CutinInfo:
+        """The cut-in's state and severity so far."""
+        ...
+
+    def external_collisions(self) -> list[str]:
+        """Collisions the world's own engine reported (SUMO); empty if it has none."""
+        ...
+
+    def close(self) -> None:
+        """Release resources; safe to call twice."""
+        ...
+
+
+class WorldError(RuntimeError):
+    """The world's engine failed (e.g. SUMO raised); the run becomes an error row."""
