@@ -1,0 +1,171 @@
+"""The paper's scene in a plain-Python closed loop (no SUMO).
+
+Paper Sec. VI-A: two 4 m travel lanes and an emergency stopping lane (the
+shoulder, width a parameter, default 3.5 m); the ego drives in the right lane;
+an obstacle in the left lane, faster by ``cutter_rel_speed_mps`` (paper: 32
+against 30 m/s), steers into the ego's lane without warning when its rear is
+``gap_m`` ahead of the ego's front (paper: one body length) and brakes fully.
+
+The run starts ``lead_in_s`` before the cut-in with both vehicles driving
+straight, the cutter placed so that the gap is exactly ``gap_m`` at the
+trigger if the ego holds its speed; the trigger itself is by time, so every
+planner meets the same cut-in. The cutter then follows
+:class:`espp_traffic.cutin.CutinProfile` exactly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+from espp_traffic.cutin import CutinProfile
+from espp_traffic.geometry import body_box
+from espp_traffic.road import Road
+from espp_traffic.schema import RunSpec, ScenarioParams
+from espp_traffic.types import EgoState, ObstacleState
+from espp_traffic.vehicle.params import vehicle_params
+from espp_traffic.world import CutinInfo
+
+EGO_X0_M = 100.0
+
+
+class SceneWorld:
+    """:class:`~espp_traffic.world.World` of the paper's scene: ego and one cutter."""
+
+    def __init__(self, spec: RunSpec, *, lead_in_s: float = 1.0) -> None:
+        if not 0.0 <= lead_in_s <= 10.0:
+            raise ValueError(f"lead_in_s: {lead_in_s} s is outside [0, 10] s")
+        sc = spec.scenario
+        self.spec = spec
+        self.road = Road(lane_widths_m=(4.0, 4.0), shoulder_width_m=sc.shoulder_width_m)
+        self.ego_params = vehicle_params(sc.vehicle)
+        self.cutter_params = vehicle_params(sc.cutter_vehicle)
+        self.lead_in_s = lead_in_s
+        self.gap_m = sc.gap_m if sc.gap_m is not None else self.cutter_params.length_m
+        self._info = CutinInfo(cutter_id="cutter")
+        self._profile: CutinProfile | None = None
+        self._ego: EgoState | None = None
+        self._cut_v0 = sc.ego_speed_mps + sc.cutter_rel_speed_mps
+        if self._cut_v0 <= 0.0:
+            raise ValueError(
+                "cutter_rel_speed_mps: the cutter's speed "
+                f"{sc.ego_speed_mps} + {sc.cutter_rel_speed_mps} m/s must be positive"
+            )
+
+    # -- World protocol ------------------------------------------------------
+    def start(self) -> EgoState:
+        sc = self.spec.scenario
+        p = self.ego_params
+        ego_lane_y = self.road.lane_centres_m[0]
+        self._ego = EgoState(
+            t_s=0.0, x_m=EGO_X0_M, y_m=ego_lane_y, heading_rad=0.0, vx_mps=sc.ego_speed_mps
+        )
+        ego_box0 = body_box(EGO_X0_M, ego_lane_y, 0.0, p.lf_m, p.lr_m, p.length_m, p.width_m)
+        front_at_trigger = ego_box0.x_m + 0.5 * p.length_m + sc.ego_speed_mps * self.lead_in_s
+        x_trig = front_at_trigger + self.gap_m + 0.5 * self.cutter_params.length_m
+        self._x_cut0 = x_trig - self._cut_v0 * self.lead_in_s
+        return self._ego
+
+    def _cutter(self, t_s: float) -> ObstacleState:
+        cp = self.cutter_params
+        if t_s < self.lead_in_s or self._profile is None:
+            x = self._x_cut0 + self._cut_v0 * t_s
+            y = self.road.lane_centres_m[1]
+            return ObstacleState("cutter", x, y, 0.0, self._cut_v0, 0.0, cp.length_m, cp.width_m)
+        x, y, psi, v, a, vy = self._profile.state(t_s - self.lead_in_s)
+        return ObstacleState("cutter", x, y, psi, v, a, cp.length_m, cp.width_m, lat_speed_mps=vy)
+
+    def obstacles(self, t_s: float) -> list[ObstacleState]:
+        if self._profile is None and t_s >= self.lead_in_s - 1e-9:
+            self._start_cutin(t_s)
+        o = self._cutter(t_s)
+        ego = self._ego
+        if ego is None:
+            raise RuntimeError("SceneWorld.start() must be called before obstacles()")
+        if math.hypot(o.x_m - ego.x_m, o.y_m - ego.y_m) > self.spec.scenario.sensor_range_m:
+            return []
+        return [o]
+
+    def _start_cutin(self, t_s: float) -> None:
+        sc = self.spec.scenario
+        x0 = self._x_cut0 + self._cut_v0 * self.lead_in_s
+        self._profile = CutinProfile.build(
+            x0_m=x0,
+            y0_m=self.road.lane_centres_m[1],
+            y_target_m=self.road.lane_centres_m[0],
+            speed0_mps=self._cut_v0,
+            peak_lat_speed_mps=sc.lat_speed_mps,
+            decel_mps2=sc.cutter_decel_mps2,
+            width_m=self.cutter_params.width_m,
+            y_lane_edge_m=self.road.lane_edges_m[1],
+        )
+        self._info.start_time_s = self.lead_in_s
+        self._info.peak_lat_speed_mps = 0.0
+
+    def advance(self, t_s: float, ego: EgoState) -> None:
+        self._ego = ego
+        if self._profile is None:
+            return
+        o = self._cutter(t_s)
+        info = self._info
+        info.peak_lat_speed_mps = max(info.peak_lat_speed_mps, abs(o.lat_speed_mps))
+        near_side = o.y_m - 0.5 * o.width_m
+        if info.cross_time_s is None and near_side <= self.road.lane_edges_m[1]:
+            p = self.ego_params
+            eb = body_box(ego.x_m, ego.y_m, ego.heading_rad, p.lf_m, p.lr_m, p.length_m, p.width_m)
+            gap = (o.x_m - 0.5 * o.length_m) - (eb.x_m + 0.5 * eb.length_m)
+            closing = ego.vx_mps - o.vx_mps
+            info.cross_time_s = t_s
+            info.gap_at_cross_m = gap
+            info.ttc_at_cross_s = gap / closing if closing > 0.0 and gap > 0.0 else None
+
+    def cutin(self) -> CutinInfo:
+        return self._info
+
+    def external_collisions(self) -> list[str]:
+        return []
+
+    def close(self) -> None:
+        return None
+
+
+def cli_scene(args: argparse.Namespace) -> int:
+    """``espp-traffic scene``: one run of the paper's scene."""
+    from espp_traffic.runner import run_one, write_trace
+
+    spec = RunSpec(
+        run_id="scene",
+        planner=args.planner,
+        scenario=ScenarioParams(
+            backend="harness", ego_speed_mps=args.speed, mu=args.mu, vehicle=args.vehicle
+        ),
+    )
+    out = run_one(spec, trace=bool(args.trace))
+    if args.trace and out.trace is not None:
+        write_trace(out.trace, args.trace)
+    row = out.result.model_dump()
+    if args.json:
+        print(json.dumps(row, indent=2))
+    else:
+        for key in (
+            "planner",
+            "ego_speed_mps",
+            "status",
+            "error",
+            "end_reason",
+            "collision",
+            "safe_stop",
+            "avg_curvature_1pm",
+            "response_time_s",
+            "max_abs_steer_rad",
+            "max_abs_lat_accel_mps2",
+            "tyre_saturation_s",
+            "planner_step_p50_ms",
+        ):
+            print(f"{key:>24}: {row[key]}")
+    if out.result.status == "error":
+        print(f"run failed: {out.result.error}", file=sys.stderr)
+        return 1
+    return 0

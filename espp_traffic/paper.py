@@ -1,0 +1,223 @@
+"""The paper's Table III reproduced: four planners at 20, 25, 30 and 35 m/s.
+
+``espp-traffic paper-table`` runs the ``paper`` preset (``examples/paper.yaml``)
+through the batch layer, on the plain-Python harness (``--backend harness``,
+default) or in SUMO (``--backend sumo``), and sets each result beside the
+paper's own numbers (Lin, Javanmardi, Tsukada, Table III; values transcribed
+in ``PAPER_TABLE_III``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+PLANNERS = ("cpf_cs", "apf_fb", "apf_no_lr", "espp_apf")
+SPEEDS_MPS = (20.0, 25.0, 30.0, 35.0)
+PLANNER_LABELS = {
+    "cpf_cs": "CPF w CS",
+    "apf_fb": "APF w FB",
+    "apf_no_lr": "APF w/o LR",
+    "espp_apf": "ESPP-APF",
+}
+
+# Table III: (AC 1/m, RT s, CA collision avoided, SS safe stop) per speed.
+PAPER_TABLE_III: dict[str, dict[float, tuple[float, float, bool, bool]]] = {
+    "cpf_cs": {
+        20.0: (5.2e-3, 5.73, False, False),
+        25.0: (6.3e-4, 4.07, False, False),
+        30.0: (2.5e-3, 4.01, False, False),
+        35.0: (1.2e-3, 4.05, False, False),
+    },
+    "apf_fb": {
+        20.0: (2.6e-3, 6.18, False, False),
+        25.0: (1.4e-3, 5.55, False, False),
+        30.0: (1.1e-3, 4.21, False, False),
+        35.0: (7.2e-4, 4.11, False, False),
+    },
+    "apf_no_lr": {
+        20.0: (4.3e-2, 6.95, True, True),
+        25.0: (3.0e-1, 6.64, True, True),
+        30.0: (3.2e-1, 7.54, True, True),
+        35.0: (3.7e-3, 3.85, False, False),
+    },
+    "espp_apf": {
+        20.0: (3.7e-3, 6.87, True, True),
+        25.0: (4.4e-3, 6.49, True, True),
+        30.0: (1.3e-3, 7.25, True, True),
+        35.0: (2.8e-3, 8.11, True, True),
+    },
+}
+
+
+def paper_spec(backend: str = "harness") -> Any:
+    """The ``paper`` preset, on the given backend."""
+    from espp_traffic.batch.spec import load_spec, parse_spec
+
+    spec = load_spec("paper")
+    data = spec.model_dump(mode="json")
+    data["scenario"]["backend"] = backend
+    if backend != "harness":
+        data["name"] = f"paper-{backend}"
+    return parse_spec(data, f"paper preset ({backend})")
+
+
+def compare_with_paper(runs: pd.DataFrame) -> pd.DataFrame:
+    """One row per planner and speed: our AC/RT/CA/SS and the dynamics beside the paper's."""
+    rows = []
+    for planner in PLANNERS:
+        for speed in SPEEDS_MPS:
+            sel = runs[(runs["planner"] == planner) & (runs["ego_speed_mps"] == speed)]
+            ac_p, rt_p, ca_p, ss_p = PAPER_TABLE_III[planner][speed]
+            if sel.empty:
+                continue
+            r = sel.iloc[0]
+            ok = r["status"] == "ok"
+            ca = ok and not bool(r["collision"])
+            ss = ok and bool(r["safe_stop"])
+            rows.append(
+                {
+                    "planner": planner,
+                    "ego_speed_mps": speed,
+                    "status": r["status"],
+                    "ac_1pm": r["avg_curvature_1pm"],
+                    "rt_s": r["response_time_s"],
+                    "ca": ca,
+                    "ss": ss,
+                    "paper_ac_1pm": ac_p,
+                    "paper_rt_s": rt_p,
+                    "paper_ca": ca_p,
+                    "paper_ss": ss_p,
+                    "verdict_matches_paper": (ca == ca_p) and (ss == ss_p),
+                    "end_reason": r["end_reason"],
+                    "collision_with": r["collision_with"],
+                    "max_abs_steer_rad": r["max_abs_steer_rad"],
+                    "max_abs_heading_rad": r["max_abs_heading_rad"],
+                    "max_abs_lat_accel_mps2": r["max_abs_lat_accel_mps2"],
+                    "tyre_saturation_s": r["tyre_saturation_s"],
+                    "stop_y_m": r["stop_y_m"],
+                    "planner_step_p50_ms": r["planner_step_p50_ms"],
+                    "error": r["error"],
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def _fmt(x: Any, spec: str) -> str:
+    if x is None or (isinstance(x, float) and pd.isna(x)):
+        return "-"
+    return format(x, spec)
+
+
+def _yn(flag: bool) -> str:
+    return "yes" if flag else "no"
+
+
+def to_markdown(table: pd.DataFrame, backend: str) -> str:
+    """The comparison as a Markdown table (ours | paper)."""
+    lines = [
+        f"Backend: `{backend}`. AC average curvature (1/m), RT response time (s, from the "
+        "cut-in start), CA collision avoided, SS safe stop; ours, then the paper's Table III.",
+        "",
+        "| planner | speed m/s | AC | RT | CA | SS | paper AC | paper RT | paper CA | paper SS "
+        "| verdict as paper | end | max steer rad | max heading rad | max a_y m/s^2 "
+        "| tyre sat. s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in table.itertuples(index=False):
+        lines.append(
+            f"| {PLANNER_LABELS[r.planner]} | {r.ego_speed_mps:.0f} | {_fmt(r.ac_1pm, '.2e')} "
+            f"| {_fmt(r.rt_s, '.2f')} | {_yn(r.ca)} | {_yn(r.ss)} | {r.paper_ac_1pm:.1e} "
+            f"| {r.paper_rt_s:.2f} | {_yn(r.paper_ca)} | {_yn(r.paper_ss)} "
+            f"| {_yn(r.verdict_matches_paper)} | {r.end_reason}"
+            f"{' (' + r.collision_with + ')' if r.collision_with else ''} "
+            f"| {_fmt(r.max_abs_steer_rad, '.3f')} | {_fmt(r.max_abs_heading_rad, '.3f')} "
+            f"| {_fmt(r.max_abs_lat_accel_mps2, '.2f')} | {_fmt(r.tyre_saturation_s, '.2f')} |"
+        )
+    n_match = int(table["verdict_matches_paper"].sum()) if not table.empty else 0
+    lines += ["", f"Verdicts (CA and SS) as in the paper: {n_match} of {len(table)}."]
+    errors = table[table["status"] != "ok"]
+    for r in errors.itertuples(index=False):
+        lines.append(f"- error in {r.planner} at {r.ego_speed_mps:.0f} m/s: {r.error}")
+    return "\n".join(lines) + "\n"
+
+
+def plot_paths(results_dir: Path, runs: pd.DataFrame, out_dir: Path) -> list[Path]:
+    """One PNG per speed: each planner's ego path with lanes, shoulder and the cutter."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    for speed in SPEEDS_MPS:
+        fig, axes = plt.subplots(len(PLANNERS), 1, figsize=(10, 2.2 * len(PLANNERS)), sharex=True)
+        for ax, planner in zip(axes, PLANNERS, strict=True):
+            sel = runs[(runs["planner"] == planner) & (runs["ego_speed_mps"] == speed)]
+            if sel.empty:
+                continue
+            row = sel.iloc[0]
+            trace_file = results_dir / "traces" / f"{row['run_id']}.csv"
+            shoulder = float(row["shoulder_width_m"])
+            ax.axhspan(-shoulder, 0.0, color="orange", alpha=0.25, label="shoulder")
+            ax.axhspan(0.0, 8.0, color="0.85", alpha=0.6)
+            for y, style in ((0.0, "-"), (4.0, "--"), (8.0, "-")):
+                ax.axhline(y, color="0.3", lw=0.8, ls=style)
+            ax.axhline(-shoulder, color="0.3", lw=0.8)
+            if trace_file.is_file():
+                tr = pd.read_csv(trace_file)
+                ego = tr[tr["role"] == "ego"]
+                cut = tr[tr["role"] == "cutter"]
+                ax.plot(cut["x_m"], cut["y_m"], color="tab:blue", lw=1.5, label="cutter")
+                ax.plot(ego["x_m"], ego["y_m"], color="tab:green", lw=2.0, label="ego")
+            outcome = "collision" if row["collision"] else row["end_reason"]
+            if row["safe_stop"]:
+                outcome = "safe stop"
+            ax.set_title(f"{PLANNER_LABELS[planner]} at {speed:.0f} m/s: {outcome}", fontsize=9)
+            ax.set_ylabel("y [m]")
+            ax.set_ylim(-shoulder - 1.0, 9.0)
+        axes[-1].set_xlabel("x [m]")
+        axes[0].legend(loc="upper right", fontsize=7, ncol=3)
+        fig.tight_layout()
+        path = out_dir / f"paths_{speed:.0f}mps.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+def run_paper_table(
+    backend: str = "harness", *, workers: int | None = None, out_dir: Path | None = None
+) -> tuple[pd.DataFrame, Path]:
+    """Run the paper preset through the batch layer; return the comparison and the folder."""
+    from espp_traffic.batch import run_batch
+
+    spec = paper_spec(backend)
+    folder = Path(out_dir) if out_dir else Path(tempfile.mkdtemp(prefix="espp-paper-"))
+    run_batch(spec, folder, workers=workers)
+    runs = pd.read_csv(folder / "runs.csv")
+    return compare_with_paper(runs), folder
+
+
+def cli_paper_table(args: argparse.Namespace) -> int:
+    """``espp-traffic paper-table``."""
+    table, folder = run_paper_table(args.backend, workers=args.workers)
+    if args.plots:
+        runs = pd.read_csv(folder / "runs.csv")
+        for path in plot_paths(folder, runs, Path(args.plots)):
+            print(f"wrote {path}")
+    text = to_markdown(table, args.backend)
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(text, encoding="utf-8")
+    if args.json:
+        print(json.dumps(table.to_dict(orient="records"), indent=2, default=str))
+    else:
+        print(text)
+    return 0

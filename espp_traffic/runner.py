@@ -1,0 +1,148 @@
+"""One run: build the world, the plant and the planner; run the loop; one row.
+
+``run_one`` never raises for a failing run: any error inside (SUMO, a solver,
+a bad parameter combination found late) becomes a row with ``status =
+"error"`` and the message, so a batch loses nothing it already computed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import sys
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from espp_traffic.loop import TRACE_COLUMNS, run_closed_loop
+from espp_traffic.schema import RunResult, RunSpec, ScenarioParams, scenario_columns
+from espp_traffic.vehicle.params import vehicle_params
+from espp_traffic.world import World
+
+WALL_CLOCK_COLUMNS = (
+    "wall_s",
+    "planner_step_p50_ms",
+    "planner_step_p99_ms",
+    "planner_step_max_ms",
+)
+
+
+@dataclass(slots=True)
+class RunOutput:
+    """A run's result row, and its trace when one was asked for."""
+
+    result: RunResult
+    trace: pd.DataFrame | None = None
+
+
+def make_world(spec: RunSpec, **options: Any) -> World:
+    """The world for ``spec.scenario.backend``."""
+    if spec.scenario.backend == "harness":
+        from espp_traffic.harness import SceneWorld
+
+        return SceneWorld(spec)
+    from espp_traffic.sim.world import SumoWorld
+
+    return SumoWorld(spec, **options)
+
+
+def _build_planner(spec: RunSpec, world: World) -> Any:
+    from espp_traffic.planning import PlannerConfig, make_planner
+
+    sc = spec.scenario
+    planner = make_planner(spec.planner)
+    config = PlannerConfig.from_overrides(
+        sc.planner_params, mu=sc.mu, reaction_time_s=sc.reaction_time_s
+    )
+    planner.reset(world.road, vehicle_params(sc.vehicle), config)
+    return planner
+
+
+def run_one(spec: RunSpec, *, trace: bool = False, **world_options: Any) -> RunOutput:
+    """Run ``spec`` to its end; never raises for a failure inside the run."""
+    from espp_traffic.vehicle.model import VehicleModel
+
+    wall0 = time.perf_counter()
+    base = scenario_columns(spec)
+    world: World | None = None
+    try:
+        world = make_world(spec, **world_options)
+        ego0 = world.start()
+        sc = spec.scenario
+        params = vehicle_params(sc.vehicle)
+        plant = VehicleModel(
+            params,
+            sc.mu,
+            x_m=ego0.x_m,
+            y_m=ego0.y_m,
+            heading_rad=ego0.heading_rad,
+            speed_mps=ego0.vx_mps,
+        )
+        planner = _build_planner(spec, world)
+        outcome = run_closed_loop(world, planner, plant, spec, params, trace=trace)
+        row = RunResult(**base, **outcome.fields, wall_s=time.perf_counter() - wall0)
+        frame = pd.DataFrame(outcome.trace_rows, columns=list(TRACE_COLUMNS)) if trace else None
+        return RunOutput(row, frame)
+    except Exception as exc:  # a failed run is a row, never a crash of the caller
+        last = traceback.extract_tb(exc.__traceback__)[-1]
+        where = f" (at {Path(last.filename).name}:{last.lineno})"
+        message = f"{type(exc).__name__}: {exc}{where}"
+        row = RunResult(
+            **base,
+            status="error",
+            error=message[:2000],
+            end_reason="error",
+            wall_s=time.perf_counter() - wall0,
+        )
+        return RunOutput(row, None)
+    finally:
+        if world is not None:
+            # closing a broken world must not hide the run's own error
+            with contextlib.suppress(Exception):
+                world.close()
+
+
+def write_trace(trace: pd.DataFrame, path: str | Path) -> None:
+    """Write a trace as CSV (long format, ``espp_traffic.loop.TRACE_COLUMNS``)."""
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    trace.to_csv(path, index=False, float_format="%.6g")
+
+
+def cli_run(args: argparse.Namespace) -> int:
+    """``espp-traffic run``: one cut-in run in SUMO."""
+    spec = RunSpec(
+        run_id="run",
+        planner=args.planner,
+        seed=args.seed,
+        scenario=ScenarioParams(
+            backend="sumo",
+            network=args.network,
+            cutin=args.cutin,
+            ego_speed_mps=args.ego_speed,
+            gap_m=args.gap,
+            lat_speed_mps=args.lat_speed,
+            cutter_decel_mps2=args.decel,
+            mu=args.mu,
+            traffic_vph=args.traffic,
+            vehicle=args.vehicle,
+        ),
+    )
+    options = {"fcd_file": args.fcd} if args.fcd else {}
+    out = run_one(spec, trace=bool(args.trace), **options)
+    if args.trace and out.trace is not None:
+        write_trace(out.trace, args.trace)
+    row = out.result.model_dump()
+    if args.json:
+        print(json.dumps(row, indent=2))
+    else:
+        for key, value in row.items():
+            print(f"{key:>26}: {value}")
+    if out.result.status == "error":
+        print(f"run failed: {out.result.error}", file=sys.stderr)
+        return 1
+    return 0

@@ -1,0 +1,164 @@
+"""The paper's scene world and the closed loop, with hand-built plants and planners.
+
+The plant and planner here are deliberately trivial (constant speed or a constant
+deceleration, straight or a scripted lateral motion), so that every verdict has a
+closed-form answer to compare with.
+"""
+
+import math
+from dataclasses import dataclass
+
+import pytest
+
+from espp_traffic.cutin import CutinProfile
+from espp_traffic.harness import SceneWorld
+from espp_traffic.loop import run_closed_loop
+from espp_traffic.schema import RunSpec, ScenarioParams
+from espp_traffic.types import Command, EgoState, Longitudinal
+from espp_traffic.vehicle.params import SEDAN
+
+
+@dataclass
+class _Diag:
+    tyre_saturated: bool = False
+
+
+class KinematicPlant:
+    """Point-mass plant: FULL_BRAKE decelerates at ``decel``; ``lateral(t)`` sets y."""
+
+    def __init__(self, ego0: EgoState, decel=8.0, lateral=None):
+        self.x, self.y, self.v = ego0.x_m, ego0.y_m, ego0.vx_mps
+        self.t_s = 0.0
+        self.decel = decel
+        self.lateral = lateral
+        self.diagnostics = _Diag()
+
+    def advance(self, cmd: Command, period_s: float) -> None:
+        a = -self.decel if cmd.longitudinal is Longitudinal.FULL_BRAKE else 0.0
+        v1 = max(0.0, self.v + a * period_s)
+        self.x += 0.5 * (self.v + v1) * period_s
+        self.v = v1
+        self.t_s += period_s
+        if self.lateral is not None:
+            self.y = self.lateral(self.t_s)
+
+    def ego_state(self) -> EgoState:
+        return EgoState(self.t_s, self.x, self.y, 0.0, self.v)
+
+
+class FixedPlanner:
+    def __init__(self, longitudinal=Longitudinal.HOLD_SPEED, brake_after_s=math.inf):
+        self.longitudinal = longitudinal
+        self.brake_after_s = brake_after_s
+        self.last_record = None
+
+    def step(self, t_s, ego, obstacles):
+        mode = Longitudinal.FULL_BRAKE if t_s >= self.brake_after_s else self.longitudinal
+        return Command(0.0, mode)
+
+
+def spec(**kw):
+    return RunSpec(scenario=ScenarioParams(**kw))
+
+
+def ego_front(world, ego):
+    p = world.ego_params
+    return ego.x_m + 0.5 * (p.lf_m - p.lr_m) + 0.5 * p.length_m
+
+
+def test_gap_at_trigger_is_the_requested_gap():
+    for gap in (None, 2.0, 15.0):
+        world = SceneWorld(spec(gap_m=gap))
+        ego = world.start()
+        lead = world.lead_in_s
+        ego_t = EgoState(lead, ego.x_m + ego.vx_mps * lead, ego.y_m, 0.0, ego.vx_mps)
+        world.advance(lead, ego_t)
+        cutter = world.obstacles(lead)[0]
+        want = gap if gap is not None else SEDAN.length_m
+        assert cutter.x_m - 0.5 * cutter.length_m - ego_front(world, ego_t) == pytest.approx(want)
+        assert world.cutin().start_time_s == pytest.approx(lead)
+
+
+def test_crossing_gap_and_ttc_match_the_closed_form():
+    sc = spec(ego_speed_mps=30.0, cutter_rel_speed_mps=2.0, lat_speed_mps=2.0)
+    world = SceneWorld(sc)
+    ego0 = world.start()
+    plant = KinematicPlant(ego0)
+    out = run_closed_loop(world, FixedPlanner(), plant, sc, SEDAN)
+    # closed form: crossing when the near side reaches y = 4, the centre at 4.8
+    prof = CutinProfile.build(
+        x0_m=0.0,
+        y0_m=6.0,
+        y_target_m=2.0,
+        speed0_mps=32.0,
+        peak_lat_speed_mps=2.0,
+        decel_mps2=7.0,
+        width_m=1.6,
+        y_lane_edge_m=4.0,
+    )
+    t_cross = prof.time_at_lateral(4.8)
+    # braking starts exactly at the crossing, so the gap there is the trigger gap plus
+    # the 2 m/s speed difference over t_cross
+    want_gap = SEDAN.length_m + 2.0 * t_cross
+    info = world.cutin()
+    assert info.gap_at_cross_m == pytest.approx(want_gap, abs=2.0 * 0.01 + 1e-6)
+    assert info.ttc_at_cross_s is None  # the cutter is still faster: not closing
+    assert info.peak_lat_speed_mps == pytest.approx(2.0, rel=1e-3)
+    # a constant-speed ego rear-ends the braking cutter: the closed-form contact time
+    # (cutter rear meets ego front, cutter now fully in the lane) within one step
+    assert out.fields["collision"] and out.fields["collision_with"] == "cutter"
+    gap0 = want_gap
+
+    def gap_at(tau):  # tau after the crossing: cutter brakes at 7, ego holds 30
+        return gap0 + (32.0 - 30.0) * tau - 0.5 * 7.0 * tau * tau
+
+    tau_hit = (2.0 + math.sqrt(4.0 + 2 * 7.0 * gap0)) / 7.0
+    assert gap_at(tau_hit) == pytest.approx(0.0, abs=1e-9)
+    assert out.fields["collision_time_s"] == pytest.approx(t_cross + tau_hit, abs=0.011)
+    assert out.fields["end_reason"] == "collision"
+
+
+def test_early_full_brake_stops_in_lane_without_safe_stop():
+    sc = spec(ego_speed_mps=20.0, cutter_decel_mps2=0.0, cutter_rel_speed_mps=5.0)
+    world = SceneWorld(sc)
+    plant = KinematicPlant(world.start(), decel=8.0)
+    out = run_closed_loop(world, FixedPlanner(brake_after_s=1.0), plant, sc, SEDAN)
+    f = out.fields
+    assert f["end_reason"] == "standstill"
+    assert not f["collision"]
+    assert not f["safe_stop"]  # standing in the travel lane is not a safe stop
+    # braking from t = 1 s (= the cut-in start) at 8 m/s^2: 2.5 s, then the hold time
+    assert f["time_to_stop_s"] == pytest.approx(20.0 / 8.0 + 0.3, abs=0.021)
+
+
+def test_stop_in_the_shoulder_is_a_safe_stop_and_beyond_it_is_not():
+    def to_shoulder(t):  # glide from the lane centre to the shoulder centre in 2 s
+        return 2.0 - min(t / 2.0, 1.0) * 3.75
+
+    sc = spec(ego_speed_mps=20.0, cutter_decel_mps2=0.0, cutter_rel_speed_mps=5.0)
+    world = SceneWorld(sc)
+    plant = KinematicPlant(world.start(), decel=8.0, lateral=to_shoulder)
+    out = run_closed_loop(world, FixedPlanner(brake_after_s=1.0), plant, sc, SEDAN)
+    assert out.fields["safe_stop"] and not out.fields["left_pavement"]
+    assert out.fields["stop_y_m"] == pytest.approx(-1.75)
+
+    def too_far(t):
+        return 2.0 - min(t / 2.0, 1.0) * 5.0  # centre at -3.0: body beyond -3.5
+
+    world = SceneWorld(sc)
+    plant = KinematicPlant(world.start(), decel=8.0, lateral=too_far)
+    out = run_closed_loop(world, FixedPlanner(brake_after_s=1.0), plant, sc, SEDAN)
+    assert out.fields["left_pavement"] and not out.fields["safe_stop"]
+
+
+def test_trace_is_long_format_with_times_from_the_cutin_start():
+    sc = spec(time_limit_s=0.5, cutter_decel_mps2=0.0, cutter_rel_speed_mps=5.0)
+    world = SceneWorld(sc)
+    plant = KinematicPlant(world.start())
+    out = run_closed_loop(world, FixedPlanner(), plant, sc, SEDAN, trace=True)
+    rows = out.trace_rows
+    assert rows[0][0] == pytest.approx(-world.lead_in_s)
+    roles = {r[2] for r in rows}
+    assert roles == {"ego", "cutter"}
+    assert rows[-1][0] == pytest.approx(0.5)
+    assert out.fields["end_reason"] == "time_limit"
