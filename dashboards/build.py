@@ -1,0 +1,757 @@
+"""A results folder's CSV statistics -> one self-contained HTML dashboard.
+
+The dashboard reads only the files of a results folder (the batch layer's file
+contract, ``docs/results-schema.md``):
+
+- ``runs.csv`` (required): one row per run, columns ``RunResult.columns()``
+  plus ``scenario_index``;
+- ``summary.csv`` and ``comparison.csv``: required, unless the batch layer's
+  ``espp_traffic.batch.stats.write_statistics`` is importable, in which case a
+  missing file is recomputed from ``runs.csv`` in a scratch folder (the results
+  folder itself is never written to);
+- ``manifest.json`` (optional): batch name, planner order, swept parameters,
+  versions;
+- ``traces/<run_id>.csv`` (optional): time series of single runs.
+
+Every file is checked before anything is written: a missing file, an empty
+CSV, unknown or missing columns, or a value of the wrong type raise a
+``ValueError`` naming the file and the column(s), and no page is produced. The
+page is written atomically (a temporary file in the target folder, then
+``os.replace``), so a failure never leaves a half-written page.
+
+The page embeds the run rows, the statistics files and the kept traces as JSON
+and draws every chart with Plotly (inlined, so it opens offline). Filters by
+planner and by parameter range are applied in the browser to the embedded rows;
+with no parameter filter active the headline numbers are those of
+``summary.csv`` / ``comparison.csv``, otherwise they are recomputed in the page
+(95 % Wilson intervals, exact two-sided McNemar test), the same definitions as
+the batch layer's.
+
+Choices made here (the contract is silent):
+
+- Outcome maps bin a numeric parameter by its distinct values when it has at
+  most ``MAX_DISCRETE_VALUES`` of them, otherwise into ``N_CONTINUOUS_BINS``
+  equal-width bins over its range in the whole batch, half-open
+  ``[low, high)`` with the last bin closed; bins do not move under filters.
+- Without a manifest, the swept parameters are the scenario columns of
+  ``runs.csv`` holding more than one distinct value.
+- The paper's table (planner x ego speed) is shown when the manifest's name is
+  ``paper`` or every (planner, ego speed) pair holds exactly one scenario.
+- Road geometry for the run explorer: the lane widths come from the manifest
+  spec's ``lane_widths_m`` (top level or under ``road``) when it has one, else
+  the paper's two 4 m lanes; the shoulder is each run's ``shoulder_width_m``.
+- Traces are embedded for at most ``MAX_TRACES`` runs (in ``runs.csv`` order),
+  thinned to at most ``MAX_TRACE_STEPS`` time steps each and rounded to
+  ``TRACE_DECIMALS`` decimals, to keep the page small.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import datetime as _dt
+import html
+import importlib
+import json
+import math
+import os
+import shutil
+import tempfile
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import pandas as pd
+import plotly
+import plotly.offline
+
+from espp_traffic.schema import RunResult, ScenarioParams
+
+ColumnKind = Literal["str", "int", "float", "bool"]
+
+MAX_DISCRETE_VALUES = 8
+N_CONTINUOUS_BINS = 6
+MAX_TRACES = 200
+MAX_TRACE_STEPS = 1500
+TRACE_DECIMALS = 4
+DEFAULT_LANE_WIDTHS_M = (4.0, 4.0)
+
+#: The distributions shown per planner.
+DISTRIBUTION_METRICS = (
+    "time_to_stop_s",
+    "stop_y_m",
+    "max_abs_steer_rad",
+    "max_abs_lat_accel_mps2",
+    "tyre_saturation_s",
+    "min_ttc_s",
+    "planner_step_p50_ms",
+)
+
+#: Continuous metrics whose quantiles ``summary.csv`` carries.
+SUMMARY_METRICS = (
+    "time_to_stop_s",
+    "stop_y_m",
+    "max_abs_steer_rad",
+    "max_abs_lat_accel_mps2",
+    "tyre_saturation_s",
+    "min_ttc_s",
+    "min_distance_m",
+    "avg_curvature_1pm",
+    "response_time_s",
+    "planner_step_p50_ms",
+)
+
+SUMMARY_KINDS: dict[str, ColumnKind] = {
+    "planner": "str",
+    "group": "str",
+    "bin": "str",
+    "bin_low": "float",
+    "bin_high": "float",
+    "n": "int",
+    "n_error": "int",
+    "collision_rate": "float",
+    "collision_ci_low": "float",
+    "collision_ci_high": "float",
+    "safe_stop_rate": "float",
+    "safe_stop_ci_low": "float",
+    "safe_stop_ci_high": "float",
+    **{f"{m}_{q}": "float" for m in SUMMARY_METRICS for q in ("p05", "p50", "p95")},
+}
+
+COMPARISON_KINDS: dict[str, ColumnKind] = {
+    "planner_a": "str",
+    "planner_b": "str",
+    "outcome": "str",
+    "n_pairs": "int",
+    "rate_a": "float",
+    "rate_b": "float",
+    "diff": "float",
+    "a_only": "int",
+    "b_only": "int",
+    "mcnemar_p": "float",
+}
+
+TRACE_KINDS: dict[str, ColumnKind] = {
+    "t_s": "float",
+    "vehicle_id": "str",
+    "role": "str",
+    "x_m": "float",
+    "y_m": "float",
+    "heading_rad": "float",
+    "speed_mps": "float",
+    "length_m": "float",
+    "width_m": "float",
+    "steer_rad": "float",
+    "ay_mps2": "float",
+}
+
+_UNITS = (  # longest suffix first
+    ("_mps2", "m/s²"),
+    ("_radps", "rad/s"),
+    ("_mps", "m/s"),
+    ("_rad", "rad"),
+    ("_vph", "veh/h"),
+    ("_1pm", "1/m"),
+    ("_ms", "ms"),
+    ("_m", "m"),
+    ("_s", "s"),
+)
+
+_TRUE = {"true", "1", "yes"}
+_FALSE = {"false", "0", "no"}
+
+
+def _kind_of(annotation: Any) -> tuple[ColumnKind, bool]:
+    """Column kind and nullability of a pydantic field annotation."""
+    args = typing.get_args(annotation)
+    origin = typing.get_origin(annotation)
+    nullable = False
+    if origin in (typing.Union, types.UnionType):
+        nullable = type(None) in args
+        inner = [a for a in args if a is not type(None)]
+        annotation = inner[0]
+        origin = typing.get_origin(annotation)
+    if origin is Literal or annotation is str:
+        return "str", nullable
+    if annotation is bool:
+        return "bool", nullable
+    if annotation is int:
+        return "int", nullable
+    if annotation is float:
+        return "float", nullable
+    raise TypeError(f"unsupported column type {annotation!r}")  # pragma: no cover
+
+
+def run_column_kinds() -> dict[str, tuple[ColumnKind, bool]]:
+    """The columns of ``runs.csv`` with their kind and nullability.
+
+    Exactly ``RunResult.columns()`` (from the shared schema) followed by
+    ``scenario_index``.
+    """
+    kinds = {name: _kind_of(f.annotation) for name, f in RunResult.model_fields.items()}
+    kinds["scenario_index"] = ("int", False)
+    return kinds
+
+
+def scenario_parameter_columns() -> list[str]:
+    """Scenario parameters that are also result columns, in schema order."""
+    return [c for c in ScenarioParams.model_fields if c in RunResult.model_fields]
+
+
+def unit_of(column: str) -> str:
+    """Unit of a column from its name's suffix (``"–"`` for a pure number).
+
+    ``_mps2`` -> m/s², ``_radps`` -> rad/s, ``_mps`` -> m/s, ``_rad`` -> rad,
+    ``_vph`` -> veh/h, ``_1pm`` -> 1/m, ``_ms`` -> ms, ``_m`` -> m, ``_s`` -> s.
+    """
+    for suffix, unit in _UNITS:
+        if column.endswith(suffix):
+            return unit
+    return "–"
+
+
+def axis_label(column: str) -> str:
+    """Axis title for a column: its name without the unit suffix, then the unit."""
+    base = column
+    for suffix, _ in _UNITS:
+        if column.endswith(suffix):
+            base = column[: -len(suffix)]
+            break
+    return f"{base.replace('_', ' ')} ({unit_of(column)})"
+
+
+# --------------------------------------------------------------------------- reading
+
+
+def _read_csv_text(path: Path, *, allow_no_rows: bool = False) -> pd.DataFrame:
+    """Read a CSV as strings; an empty file (or one without rows) is an error."""
+    if not path.is_file():
+        raise ValueError(f"{path}: required file is missing")
+    try:
+        frame = pd.read_csv(path, dtype=str, keep_default_na=False, na_filter=False)
+    except pd.errors.EmptyDataError:
+        raise ValueError(f"{path}: the file is empty (no header, no rows)") from None
+    except pd.errors.ParserError as exc:
+        raise ValueError(f"{path}: not a readable CSV file ({exc})") from None
+    if frame.empty and not allow_no_rows:
+        raise ValueError(f"{path}: the file is empty (a header but no rows)")
+    return frame
+
+
+def _check_columns(path: Path, frame: pd.DataFrame, expected: list[str]) -> None:
+    unknown = [c for c in frame.columns if c not in expected]
+    if unknown:
+        raise ValueError(f"{path}: unknown column(s): {', '.join(map(str, unknown))}")
+    missing = [c for c in expected if c not in frame.columns]
+    if missing:
+        raise ValueError(f"{path}: missing required column(s): {', '.join(missing)}")
+
+
+def _convert(
+    path: Path, frame: pd.DataFrame, kinds: dict[str, tuple[ColumnKind, bool]]
+) -> dict[str, list[Any]]:
+    """Typed column lists; an empty cell is ``None`` (``NaN`` for floats)."""
+    out: dict[str, list[Any]] = {}
+    for column, (kind, nullable) in kinds.items():
+        values: list[Any] = []
+        for i, raw in enumerate(frame[column].tolist()):
+            cell = raw.strip() if isinstance(raw, str) else ""
+            try:
+                values.append(_parse_cell(cell, kind, nullable))
+            except ValueError:
+                raise ValueError(
+                    f"{path}: column {column}, row {i + 1}: {cell!r} is not a valid {kind}"
+                ) from None
+        out[column] = values
+    return out
+
+
+def _parse_cell(cell: str, kind: ColumnKind, nullable: bool) -> Any:
+    if kind == "str":
+        return cell
+    if kind == "float":
+        return math.nan if cell == "" else float(cell)
+    if cell == "":
+        if nullable:
+            return None
+        raise ValueError(cell)
+    if kind == "int":
+        return int(float(cell)) if float(cell).is_integer() else int(cell)
+    low = cell.lower()
+    if low in _TRUE:
+        return True
+    if low in _FALSE:
+        return False
+    raise ValueError(cell)
+
+
+def read_runs(path: Path) -> dict[str, list[Any]]:
+    """Read and check ``runs.csv``; returns the typed columns.
+
+    Raises
+    ------
+    ValueError
+        If the file is missing or empty, has unknown or missing columns, a cell
+        of the wrong type, a ``status`` other than ``ok``/``error``, or a
+        duplicate ``run_id``.
+    """
+    kinds = run_column_kinds()
+    frame = _read_csv_text(path)
+    _check_columns(path, frame, list(kinds))
+    cols = _convert(path, frame, kinds)
+    bad = sorted({s for s in cols["status"] if s not in ("ok", "error")})
+    if bad:
+        raise ValueError(f"{path}: column status: unknown value(s) {', '.join(bad)}")
+    seen: set[str] = set()
+    dupes = sorted({r for r in cols["run_id"] if r in seen or seen.add(r)})
+    if dupes:
+        raise ValueError(f"{path}: column run_id: duplicate value(s) {', '.join(dupes[:5])}")
+    if any(p == "" for p in cols["planner"]):
+        raise ValueError(f"{path}: column planner: empty value")
+    return cols
+
+
+def _read_table(
+    path: Path, kinds: dict[str, ColumnKind], *, allow_no_rows: bool
+) -> list[dict[str, Any]]:
+    frame = _read_csv_text(path, allow_no_rows=allow_no_rows)
+    _check_columns(path, frame, list(kinds))
+    cols = _convert(path, frame, {c: (k, False) for c, k in kinds.items()})
+    n = len(frame)
+    return [{c: cols[c][i] for c in kinds} for i in range(n)]
+
+
+def read_summary(path: Path) -> list[dict[str, Any]]:
+    """Read and check ``summary.csv`` (columns exactly ``SUMMARY_KINDS``)."""
+    rows = _read_table(path, SUMMARY_KINDS, allow_no_rows=False)
+    if not any(r["group"] == "all" for r in rows):
+        raise ValueError(f"{path}: column group: no row with group 'all'")
+    return rows
+
+
+def read_comparison(path: Path, n_planners: int) -> list[dict[str, Any]]:
+    """Read and check ``comparison.csv``; it may hold no rows for one planner."""
+    if n_planners < 2 and path.is_file() and path.stat().st_size == 0:
+        return []
+    rows = _read_table(path, COMPARISON_KINDS, allow_no_rows=n_planners < 2)
+    bad = sorted({r["outcome"] for r in rows if r["outcome"] not in ("collision", "safe_stop")})
+    if bad:
+        raise ValueError(f"{path}: column outcome: unknown value(s) {', '.join(bad)}")
+    return rows
+
+
+def read_manifest(path: Path) -> dict[str, Any] | None:
+    """Read ``manifest.json`` if present (``None`` otherwise)."""
+    if not path.is_file():
+        return None
+    try:
+        manifest = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(manifest, dict):
+        raise ValueError(f"{path}: expected a JSON object")
+    for key, typ in (("swept", list), ("planners", list), ("name", str)):
+        if key in manifest and not isinstance(manifest[key], typ):
+            raise ValueError(f"{path}: field {key} must be a {typ.__name__}")
+    return manifest
+
+
+def read_trace(path: Path) -> dict[str, list[Any]]:
+    """Read and check one ``traces/<run_id>.csv`` (columns exactly ``TRACE_KINDS``)."""
+    frame = _read_csv_text(path)
+    _check_columns(path, frame, list(TRACE_KINDS))
+    cols = _convert(path, frame, {c: (k, True) for c, k in TRACE_KINDS.items()})
+    bad = sorted({r for r in cols["role"] if r not in ("ego", "cutter", "traffic")})
+    if bad:
+        raise ValueError(f"{path}: column role: unknown value(s) {', '.join(bad)}")
+    return cols
+
+
+def _recompute_statistics(results_dir: Path) -> tuple[Path, Path]:
+    """Write summary.csv/comparison.csv with the batch layer into a scratch folder."""
+    try:
+        stats = importlib.import_module("espp_traffic.batch.stats")
+        write_statistics = stats.write_statistics
+    except (ImportError, AttributeError):
+        raise ValueError(
+            f"{results_dir}: summary.csv or comparison.csv is missing, and "
+            "espp_traffic.batch.stats.write_statistics is not available to recompute them"
+        ) from None
+    scratch = Path(tempfile.mkdtemp(prefix="espp-dashboard-stats-"))
+    for name in ("runs.csv", "manifest.json"):
+        if (results_dir / name).is_file():
+            shutil.copy2(results_dir / name, scratch / name)
+    write_statistics(scratch)
+    return scratch / "summary.csv", scratch / "comparison.csv"
+
+
+# --------------------------------------------------------------------------- analysis
+
+
+def planner_order(
+    runs: dict[str, list[Any]], manifest: dict[str, Any] | None, summary: list[dict[str, Any]]
+) -> list[str]:
+    """Planners in the manifest's order, then any others in order of appearance."""
+    present = list(dict.fromkeys(runs["planner"]))
+    order: list[str] = []
+    sources = [
+        (manifest or {}).get("planners", []),
+        [r["planner"] for r in summary],
+        present,
+    ]
+    for source in sources:
+        for p in source:
+            if p in present and p not in order:
+                order.append(p)
+    return order
+
+
+def swept_parameters(runs: dict[str, list[Any]], manifest: dict[str, Any] | None) -> list[str]:
+    """The scenario parameters that vary in the batch.
+
+    The manifest's ``swept`` list (restricted to columns of ``runs.csv``) when
+    there is a manifest, else every scenario column with more than one value.
+    """
+    if manifest is not None and "swept" in manifest:
+        return [p for p in manifest["swept"] if p in runs]
+    out = []
+    for col in scenario_parameter_columns():
+        values = {_key(v) for v in runs[col]}
+        if len(values) > 1:
+            out.append(col)
+    return out
+
+
+def _key(v: Any) -> Any:
+    return "nan" if isinstance(v, float) and math.isnan(v) else v
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.4g}"
+
+
+def parameter_bins(values: list[Any]) -> dict[str, Any]:
+    r"""Bins of one swept parameter for the outcome maps.
+
+    Strings and numeric parameters with at most ``MAX_DISCRETE_VALUES``
+    distinct values give one bin per value (``kind = "discrete"``). Otherwise
+    the range ``[v_min, v_max]`` is split into ``N_CONTINUOUS_BINS`` equal bins
+    with edges :math:`e_i = v_{min} + i (v_{max} - v_{min}) / N`, a value
+    :math:`v` falling in bin :math:`i` when :math:`e_i \le v < e_{i+1}` (the
+    last bin also holds :math:`v_{max}`).
+    """
+    finite = [v for v in values if not (isinstance(v, float) and math.isnan(v))]
+    distinct = sorted(set(finite), key=lambda v: (isinstance(v, str), v))
+    numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in distinct)
+    if not numeric or len(distinct) <= MAX_DISCRETE_VALUES:
+        labels = [f"{v:.10g}" if numeric else str(v) for v in distinct]
+        return {"kind": "discrete", "values": distinct, "labels": labels}
+    lo, hi = float(distinct[0]), float(distinct[-1])
+    n = N_CONTINUOUS_BINS
+    edges = [lo + i * (hi - lo) / n for i in range(n)] + [hi]
+    labels = [
+        f"[{_fmt(edges[i])}, {_fmt(edges[i + 1])}{']' if i == n - 1 else ')'}" for i in range(n)
+    ]
+    return {"kind": "continuous", "edges": edges, "labels": labels}
+
+
+def is_paper_table(runs: dict[str, list[Any]], manifest: dict[str, Any] | None) -> bool:
+    """Whether the batch is the paper's preset (name ``paper`` or one scenario per cell)."""
+    if manifest is not None and manifest.get("name") == "paper":
+        return True
+    cells: dict[tuple[str, float], set[int]] = {}
+    for p, v, s in zip(runs["planner"], runs["ego_speed_mps"], runs["scenario_index"], strict=True):
+        cells.setdefault((p, v), set()).add(s)
+    speeds = set(runs["ego_speed_mps"])
+    planners = set(runs["planner"])
+    return (
+        len(cells) == len(speeds) * len(planners)
+        and all(len(s) == 1 for s in cells.values())
+        and len(runs["run_id"]) == len(cells)
+    )
+
+
+def statistics_consistent(
+    runs: dict[str, list[Any]],
+    planners: list[str],
+    summary: list[dict[str, Any]],
+    comparison: list[dict[str, Any]],
+) -> list[str]:
+    """Reasons why the statistics files do not describe ``runs.csv`` (empty if they do).
+
+    ``summary.csv``'s ``all`` rows must count, per planner, the ``ok`` and
+    ``error`` runs of ``runs.csv``, and ``comparison.csv`` must hold both
+    outcomes for every pair of planners.
+    """
+    problems = []
+    all_rows = {r["planner"]: r for r in summary if r["group"] == "all"}
+    pairs_ps = list(zip(runs["planner"], runs["status"], strict=True))
+    for p in planners:
+        n_ok = sum(1 for q, s in pairs_ps if q == p and s == "ok")
+        n_err = sum(1 for q, s in pairs_ps if q == p and s == "error")
+        row = all_rows.get(p)
+        if row is None:
+            problems.append(f"summary.csv has no 'all' row for planner {p}")
+        elif (row["n"], row["n_error"]) != (n_ok, n_err):
+            problems.append(
+                f"summary.csv counts {row['n']} ok / {row['n_error']} error runs for {p}, "
+                f"runs.csv holds {n_ok} / {n_err}"
+            )
+    pairs = {(r["planner_a"], r["planner_b"], r["outcome"]) for r in comparison}
+    for i, a in enumerate(planners):
+        for b in planners[i + 1 :]:
+            for outcome in ("collision", "safe_stop"):
+                if (a, b, outcome) not in pairs and (b, a, outcome) not in pairs:
+                    problems.append(f"comparison.csv has no {outcome} row for {a} / {b}")
+    return problems
+
+
+def lane_widths(manifest: dict[str, Any] | None) -> list[float]:
+    """Lane widths for drawing: the manifest spec's ``lane_widths_m``, else 2 x 4 m."""
+    spec = (manifest or {}).get("spec")
+    if isinstance(spec, dict):
+        for holder in (spec, spec.get("road")):
+            if isinstance(holder, dict) and isinstance(holder.get("lane_widths_m"), list):
+                widths = holder["lane_widths_m"]
+                if widths and all(isinstance(w, int | float) and w > 0 for w in widths):
+                    return [float(w) for w in widths]
+    return list(DEFAULT_LANE_WIDTHS_M)
+
+
+def _thin_trace(cols: dict[str, list[Any]]) -> dict[str, list[Any]]:
+    """Keep at most ``MAX_TRACE_STEPS`` time steps (every k-th) and round the numbers."""
+    times = sorted(set(cols["t_s"]))
+    keep_all = len(times) <= MAX_TRACE_STEPS
+    if not keep_all:
+        stride = math.ceil(len(times) / MAX_TRACE_STEPS)
+        kept = set(times[::stride]) | {times[-1]}
+    idx = [i for i, t in enumerate(cols["t_s"]) if keep_all or t in kept]
+    out: dict[str, list[Any]] = {}
+    for c, kind in TRACE_KINDS.items():
+        vals = [cols[c][i] for i in idx]
+        if kind == "float":
+            vals = [round(v, TRACE_DECIMALS) for v in vals]
+        out[c] = vals
+    return out
+
+
+# --------------------------------------------------------------------------- page
+
+
+@dataclass
+class DashboardData:
+    """Everything the page embeds (JSON-serialisable through :meth:`payload`)."""
+
+    title: str
+    runs: dict[str, list[Any]]
+    summary: list[dict[str, Any]]
+    comparison: list[dict[str, Any]]
+    planners: list[str]
+    swept: list[str]
+    bins: dict[str, dict[str, Any]]
+    paper_table: bool
+    lane_widths_m: list[float]
+    traces: dict[str, dict[str, list[Any]]]
+    stale: list[str]
+    notes: list[str] = field(default_factory=list)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def payload(self) -> dict[str, Any]:
+        columns = list(self.runs)
+        labels = {c: axis_label(c) for c in columns}
+        labels.update({c: axis_label(c) for c in TRACE_KINDS})
+        return _jsonable(
+            {
+                "title": self.title,
+                "columns": columns,
+                "runs": self.runs,
+                "summary": self.summary,
+                "comparison": self.comparison,
+                "planners": self.planners,
+                "swept": self.swept,
+                "bins": self.bins,
+                "paper_table": self.paper_table,
+                "lane_widths_m": self.lane_widths_m,
+                "traces": self.traces,
+                "stale": self.stale,
+                "notes": self.notes,
+                "meta": self.meta,
+                "labels": labels,
+                "metrics": list(DISTRIBUTION_METRICS),
+            }
+        )
+
+
+def _jsonable(obj: Any) -> Any:
+    """``NaN`` -> ``None`` throughout (JSON has no NaN)."""
+    if isinstance(obj, float):
+        return None if math.isnan(obj) or math.isinf(obj) else obj
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    return obj
+
+
+def load_results(results_dir: Path) -> DashboardData:
+    """Read and check every file of a results folder.
+
+    Raises
+    ------
+    ValueError
+        On a missing required file, an empty CSV, unknown or missing columns, or
+        a cell of the wrong type; the message names the file and the column(s).
+    """
+    results_dir = Path(results_dir)
+    if not results_dir.is_dir():
+        raise ValueError(f"{results_dir}: results folder does not exist")
+    manifest = read_manifest(results_dir / "manifest.json")
+    runs = read_runs(results_dir / "runs.csv")
+    n_planners = len(set(runs["planner"]))
+
+    summary_path = results_dir / "summary.csv"
+    comparison_path = results_dir / "comparison.csv"
+    notes = []
+    scratch: Path | None = None
+    if not summary_path.is_file() or not comparison_path.is_file():
+        new_summary, new_comparison = _recompute_statistics(results_dir)
+        scratch = new_summary.parent
+        if not summary_path.is_file():
+            summary_path = new_summary
+            notes.append("summary.csv was missing: recomputed from runs.csv")
+        if not comparison_path.is_file():
+            comparison_path = new_comparison
+            notes.append("comparison.csv was missing: recomputed from runs.csv")
+    try:
+        summary = read_summary(summary_path)
+        comparison = read_comparison(comparison_path, n_planners)
+    finally:
+        if scratch is not None:
+            shutil.rmtree(scratch, ignore_errors=True)
+
+    planners = planner_order(runs, manifest, summary)
+    swept = swept_parameters(runs, manifest)
+    if manifest is not None:
+        ignored = [p for p in manifest.get("swept", []) if p not in runs]
+        if ignored:
+            notes.append(f"swept parameters without a runs.csv column: {', '.join(ignored)}")
+    bins = {p: parameter_bins(runs[p]) for p in swept}
+
+    traces: dict[str, dict[str, list[Any]]] = {}
+    trace_dir = results_dir / "traces"
+    if trace_dir.is_dir():
+        n_files = 0
+        for run_id in runs["run_id"]:
+            path = trace_dir / f"{run_id}.csv"
+            if path.is_file():
+                n_files += 1
+                if len(traces) < MAX_TRACES:
+                    traces[run_id] = _thin_trace(read_trace(path))
+        if n_files > MAX_TRACES:
+            notes.append(f"{n_files} traces in the folder; the first {MAX_TRACES} are embedded")
+
+    meta = {
+        "results_dir": str(results_dir.resolve()),
+        "built_utc": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "plotly": plotly.__version__,
+    }
+    if manifest is not None:
+        for key in ("name", "spec_hash", "master_seed", "n_runs", "created_utc", "versions"):
+            if key in manifest:
+                meta[key] = manifest[key]
+    title = str((manifest or {}).get("name") or results_dir.resolve().name)
+    return DashboardData(
+        title=title,
+        runs=runs,
+        summary=summary,
+        comparison=comparison,
+        planners=planners,
+        swept=swept,
+        bins=bins,
+        paper_table=is_paper_table(runs, manifest),
+        lane_widths_m=lane_widths(manifest),
+        traces=traces,
+        stale=statistics_consistent(runs, planners, summary, comparison),
+        notes=notes,
+        meta=meta,
+    )
+
+
+def _asset(name: str) -> str:
+    return (Path(__file__).parent / name).read_text(encoding="utf-8")
+
+
+def _script_json(obj: Any) -> str:
+    """JSON safe to place inside a ``<script>`` element."""
+    text = json.dumps(obj, allow_nan=False, separators=(",", ":"))
+    return text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
+
+
+def render_html(data: DashboardData) -> str:
+    """The page: template, style, inlined Plotly, the embedded data and the page script."""
+    page = _asset("template.html")
+    replacements = {
+        "{{TITLE}}": html.escape(data.title),
+        "{{STYLE}}": _asset("dashboard.css"),
+        "{{PLOTLYJS}}": plotly.offline.get_plotlyjs(),
+        "{{DATA}}": _script_json(data.payload()),
+        "{{SCRIPT}}": _asset("dashboard.js"),
+    }
+    # Substitute in one pass so no inserted text is scanned for placeholders.
+    out, rest = [], page
+    while rest:
+        hits = [(rest.find(k), k) for k in replacements if rest.find(k) >= 0]
+        if not hits:
+            out.append(rest)
+            break
+        pos, key = min(hits)
+        out.append(rest[:pos])
+        out.append(replacements[key])
+        rest = rest[pos + len(key) :]
+    return "".join(out)
+
+
+def build_dashboard(results_dir: Path, out_file: Path) -> Path:
+    """Build the dashboard of a results folder into one self-contained HTML file.
+
+    Parameters
+    ----------
+    results_dir
+        Folder holding ``runs.csv`` and (see the module docstring) the other files.
+    out_file
+        Page to write; its folder is created if needed. Written atomically.
+
+    Returns
+    -------
+    Path
+        ``out_file``.
+
+    Raises
+    ------
+    ValueError
+        If the folder's files are missing, empty or malformed (nothing is written).
+    """
+    out_file = Path(out_file)
+    text = render_html(load_results(Path(results_dir)))
+    out_file.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{out_file.name}.", suffix=".tmp", dir=out_file.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp_name, out_file)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp_name)
+        raise
+    return out_file
+
+
+def cli_dashboard(args: argparse.Namespace) -> int:
+    """``espp-traffic dashboard DIR [--out FILE]`` (default ``DIR/dashboard.html``)."""
+    results_dir = Path(args.dir)
+    out = Path(args.out) if args.out else results_dir / "dashboard.html"
+    path = build_dashboard(results_dir, out)
+    print(path)
+    return 0

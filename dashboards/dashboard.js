@@ -1,0 +1,632 @@
+// espp-traffic dashboard: draws every chart from the embedded results (no network).
+//
+// Statistics recomputed here for filtered runs use the batch layer's definitions:
+//   Wilson 95 % interval for k successes in n trials, z = 1.959964:
+//     centre = (p + z^2 / (2n)) / (1 + z^2 / n),
+//     half   = z / (1 + z^2 / n) * sqrt(p (1 - p) / n + z^2 / (4 n^2)),  p = k / n;
+//   exact two-sided McNemar p-value on the discordant pairs b (a only), c (b only):
+//     p = min(1, 2 * sum_{i <= min(b, c)} C(b + c, i) / 2^(b + c)), 1 when b + c = 0.
+"use strict";
+
+const D = JSON.parse(document.getElementById("dashboard-data").textContent);
+const Z95 = 1.959964;
+const PALETTE = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b",
+  "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"];
+const PLOT_CONFIG = { displaylogo: false, responsive: true };
+const OUTCOMES = ["collision", "safe_stop"];
+const OUTCOME_LABEL = { collision: "collision rate", safe_stop: "safe-stop rate" };
+
+// ------------------------------------------------------------------ data
+const ROWS = D.runs.run_id.map((_, i) => {
+  const row = {};
+  for (const c of D.columns) row[c] = D.runs[c][i];
+  return row;
+});
+const STATE = { planners: new Set(D.planners), ranges: {}, choices: {} };
+
+function label(col) { return D.labels[col] || col; }
+function colorOf(planner) { return PALETTE[D.planners.indexOf(planner) % PALETTE.length]; }
+function isNum(v) { return typeof v === "number" && Number.isFinite(v); }
+
+function wilson(k, n, z = Z95) {
+  if (n <= 0) return { rate: null, lo: null, hi: null };
+  const p = k / n;
+  const z2 = z * z;
+  const denom = 1 + z2 / n;
+  const centre = (p + z2 / (2 * n)) / denom;
+  const half = (z / denom) * Math.sqrt((p * (1 - p)) / n + z2 / (4 * n * n));
+  return { rate: p, lo: Math.max(0, centre - half), hi: Math.min(1, centre + half) };
+}
+
+function mcnemarP(b, c) {
+  const m = b + c;
+  if (m === 0) return 1.0;
+  const k = Math.min(b, c);
+  // log C(m, i) - m log 2, summed with log-sum-exp to avoid underflow for large m
+  const logs = [];
+  let logC = 0;
+  for (let i = 0; i <= k; i++) {
+    if (i > 0) logC += Math.log(m - i + 1) - Math.log(i);
+    logs.push(logC - m * Math.LN2);
+  }
+  const top = Math.max(...logs);
+  const tail = Math.exp(top) * logs.reduce((s, v) => s + Math.exp(v - top), 0);
+  return Math.min(1, 2 * tail);
+}
+
+function passesParams(row) {
+  for (const [p, r] of Object.entries(STATE.ranges)) {
+    const v = row[p];
+    if (isNum(v) && (v < r.min || v > r.max)) return false;
+  }
+  for (const [p, set] of Object.entries(STATE.choices)) {
+    if (!set.has(String(row[p]))) return false;
+  }
+  return true;
+}
+
+function visiblePlanners() { return D.planners.filter((p) => STATE.planners.has(p)); }
+
+function filtered() {
+  const paramRows = ROWS.filter(passesParams);
+  return {
+    rows: paramRows.filter((r) => STATE.planners.has(r.planner)),
+    paramActive: paramRows.length < ROWS.length,
+  };
+}
+
+function plannerStats(rows, planner) {
+  const mine = rows.filter((r) => r.planner === planner);
+  const ok = mine.filter((r) => r.status === "ok");
+  const out = { planner, n: ok.length, n_error: mine.length - ok.length };
+  for (const o of OUTCOMES) {
+    const w = wilson(ok.filter((r) => r[o] === true).length, ok.length);
+    out[`${o}_rate`] = w.rate;
+    out[`${o}_ci_low`] = w.lo;
+    out[`${o}_ci_high`] = w.hi;
+  }
+  return out;
+}
+
+function pairStats(rows, a, b, outcome) {
+  const byScenario = (p) => {
+    const m = new Map();
+    for (const r of rows) {
+      if (r.planner === p && r.status === "ok" && !m.has(r.scenario_index)) {
+        m.set(r.scenario_index, r);
+      }
+    }
+    return m;
+  };
+  const ma = byScenario(a);
+  const mb = byScenario(b);
+  let n = 0, ka = 0, kb = 0, aOnly = 0, bOnly = 0;
+  for (const [s, ra] of ma) {
+    const rb = mb.get(s);
+    if (!rb) continue;
+    n += 1;
+    const va = ra[outcome] === true;
+    const vb = rb[outcome] === true;
+    ka += va; kb += vb;
+    if (va && !vb) aOnly += 1;
+    if (vb && !va) bOnly += 1;
+  }
+  const rateA = n ? ka / n : null;
+  const rateB = n ? kb / n : null;
+  return {
+    planner_a: a, planner_b: b, outcome, n_pairs: n, rate_a: rateA, rate_b: rateB,
+    diff: n ? rateA - rateB : null, a_only: aOnly, b_only: bOnly,
+    mcnemar_p: mcnemarP(aOnly, bOnly),
+  };
+}
+
+// ------------------------------------------------------------------ formatting
+function fmt(v, digits = 3) { return isNum(v) ? v.toFixed(digits) : "–"; }
+function fmtP(v) { return isNum(v) ? (v < 1e-3 ? v.toExponential(2) : v.toFixed(4)) : "–"; }
+
+function cell(tag, text, value, cls) {
+  const el = document.createElement(tag);
+  el.textContent = text;
+  if (value !== undefined) el.dataset.value = value === null ? "" : String(value);
+  if (cls) el.className = cls;
+  return el;
+}
+
+function fillTable(table, header, rows) {
+  table.replaceChildren();
+  const thead = table.createTHead();
+  for (const hr of header) {
+    const tr = thead.insertRow();
+    for (const h of hr) {
+      const th = cell("th", h.text);
+      if (h.colspan) th.colSpan = h.colspan;
+      if (h.rowspan) th.rowSpan = h.rowspan;
+      tr.appendChild(th);
+    }
+  }
+  const tbody = table.createTBody();
+  for (const r of rows) {
+    const tr = tbody.insertRow();
+    for (const c of r) tr.appendChild(c);
+  }
+}
+
+// ------------------------------------------------------------------ headline
+function renderHeadline(f) {
+  const useFile = !f.paramActive && D.stale.length === 0;
+  const planners = visiblePlanners();
+  const stats = planners.map((p) => {
+    if (!useFile) return plannerStats(f.rows, p);
+    return D.summary.find((r) => r.planner === p && r.group === "all");
+  });
+  document.getElementById("headline-source").textContent = useFile
+    ? "Rates and 95 % Wilson intervals from summary.csv; comparison from comparison.csv."
+    : "Recomputed in the page for the filtered runs (95 % Wilson intervals; exact McNemar).";
+  const traces = OUTCOMES.map((o, j) => {
+    const y = stats.map((s) => s[`${o}_rate`]);
+    const lo = stats.map((s) => s[`${o}_ci_low`]);
+    const hi = stats.map((s) => s[`${o}_ci_high`]);
+    return {
+      type: "bar", name: OUTCOME_LABEL[o], x: planners, y,
+      marker: { color: j === 0 ? "#d62728" : "#2ca02c" },
+      error_y: {
+        type: "data", symmetric: false, visible: true,
+        array: y.map((v, i) => (isNum(v) && isNum(hi[i]) ? hi[i] - v : null)),
+        arrayminus: y.map((v, i) => (isNum(v) && isNum(lo[i]) ? v - lo[i] : null)),
+      },
+      customdata: stats.map((s, i) => [lo[i], hi[i], s.n]),
+      hovertemplate: "%{x}: %{y:.3f} [%{customdata[0]:.3f}, %{customdata[1]:.3f}], n = %{customdata[2]}<extra>" + OUTCOME_LABEL[o] + "</extra>",
+    };
+  });
+  const layout = {
+    title: { text: "Collision and safe-stop rate (95 % Wilson intervals)" },
+    barmode: "group",
+    xaxis: { title: { text: "planner" }, type: "category" },
+    yaxis: { title: { text: "rate (fraction of ok runs, –)" }, range: [0, 1.05] },
+    margin: { t: 50 },
+  };
+  const promise = Plotly.react("chart-rates", traces, layout, PLOT_CONFIG);
+
+  fillTable(document.getElementById("table-summary"),
+    [[{ text: "planner" }, { text: "n ok" }, { text: "n error" }, { text: "collision rate" },
+      { text: "95 % interval" }, { text: "safe-stop rate" }, { text: "95 % interval" }]],
+    stats.map((s) => [
+      cell("th", s.planner),
+      cell("td", String(s.n), s.n),
+      cell("td", String(s.n_error), s.n_error),
+      cell("td", fmt(s.collision_rate), s.collision_rate),
+      cell("td", `[${fmt(s.collision_ci_low)}, ${fmt(s.collision_ci_high)}]`),
+      cell("td", fmt(s.safe_stop_rate), s.safe_stop_rate),
+      cell("td", `[${fmt(s.safe_stop_ci_low)}, ${fmt(s.safe_stop_ci_high)}]`),
+    ]));
+
+  const pairs = [];
+  for (let i = 0; i < planners.length; i++) {
+    for (let j = i + 1; j < planners.length; j++) {
+      for (const o of OUTCOMES) {
+        const a = planners[i];
+        const b = planners[j];
+        pairs.push(useFile
+          ? D.comparison.find((r) => r.planner_a === a && r.planner_b === b && r.outcome === o)
+            || D.comparison.find((r) => r.planner_a === b && r.planner_b === a && r.outcome === o)
+          : pairStats(f.rows, a, b, o));
+      }
+    }
+  }
+  fillTable(document.getElementById("table-comparison"),
+    [["planner a", "planner b", "outcome", "n pairs", "rate a", "rate b", "diff (a − b)",
+      "a only", "b only", "McNemar p"].map((text) => ({ text }))],
+    pairs.filter(Boolean).map((r) => [
+      cell("td", r.planner_a), cell("td", r.planner_b), cell("td", r.outcome),
+      cell("td", String(r.n_pairs), r.n_pairs),
+      cell("td", fmt(r.rate_a), r.rate_a), cell("td", fmt(r.rate_b), r.rate_b),
+      cell("td", fmt(r.diff), r.diff),
+      cell("td", String(r.a_only), r.a_only), cell("td", String(r.b_only), r.b_only),
+      cell("td", fmtP(r.mcnemar_p), r.mcnemar_p),
+    ]));
+  return [promise];
+}
+
+// ------------------------------------------------------------------ outcome maps
+function binIndex(param, v) {
+  const b = D.bins[param];
+  if (b.kind === "discrete") return b.values.findIndex((x) => x === v);
+  if (!isNum(v)) return -1;
+  const e = b.edges;
+  if (v < e[0] || v > e[e.length - 1]) return -1;
+  for (let i = e.length - 2; i >= 0; i--) if (v >= e[i]) return i;
+  return -1;
+}
+
+function mapGrid(rows, planner, xp, yp, outcome) {
+  const xl = D.bins[xp].labels;
+  const yl = yp ? D.bins[yp].labels : ["all"];
+  const k = yl.map(() => xl.map(() => 0));
+  const n = yl.map(() => xl.map(() => 0));
+  for (const r of rows) {
+    if (r.planner !== planner || r.status !== "ok") continue;
+    const xi = binIndex(xp, r[xp]);
+    const yi = yp ? binIndex(yp, r[yp]) : 0;
+    if (xi < 0 || yi < 0) continue;
+    n[yi][xi] += 1;
+    if (r[outcome] === true) k[yi][xi] += 1;
+  }
+  const z = n.map((row, yi) => row.map((m, xi) => (m ? k[yi][xi] / m : null)));
+  const text = n.map((row, yi) => row.map((m, xi) => (m ? `${k[yi][xi]}/${m}` : "")));
+  return { x: xl, y: yl, z, text };
+}
+
+function renderMaps(f) {
+  const grid = document.getElementById("map-grid");
+  const note = document.getElementById("maps-note");
+  if (D.swept.length === 0) {
+    note.textContent = "No scenario parameter varies in this batch.";
+    grid.replaceChildren();
+    return [];
+  }
+  const xp = document.getElementById("map-x").value;
+  let yp = document.getElementById("map-y").value || null;
+  if (yp === xp) yp = null;
+  const outcome = document.getElementById("map-outcome").value;
+  note.textContent = "Cells: " + OUTCOME_LABEL[outcome] + " of the ok runs in the cell (k/n). "
+    + "Continuous parameters in equal-width bins over the batch's range.";
+  const planners = visiblePlanners();
+  const wanted = planners.map((p) => `map-${D.planners.indexOf(p)}`);
+  for (const child of [...grid.children]) {
+    if (!wanted.includes(child.id)) { Plotly.purge(child); child.remove(); }
+  }
+  const promises = [];
+  planners.forEach((p, i) => {
+    let div = document.getElementById(wanted[i]);
+    if (!div) {
+      div = document.createElement("div");
+      div.id = wanted[i];
+      div.className = "chart";
+      div.dataset.planner = p;
+      grid.appendChild(div);
+    }
+    const g = mapGrid(f.rows, p, xp, yp, outcome);
+    const trace = {
+      type: "heatmap", x: g.x, y: g.y, z: g.z, text: g.text, texttemplate: "%{text}",
+      zmin: 0, zmax: 1, colorscale: outcome === "collision" ? "Reds" : "Greens",
+      colorbar: { title: { text: "rate (–)" } }, hoverongaps: false,
+      hovertemplate: "%{x} / %{y}: %{z:.3f} (%{text})<extra></extra>",
+    };
+    const layout = {
+      title: { text: `${p}: ${OUTCOME_LABEL[outcome]}` },
+      xaxis: { title: { text: label(xp) }, type: "category", automargin: true },
+      yaxis: { title: { text: yp ? label(yp) : "" }, type: "category", automargin: true },
+      margin: { t: 45 },
+    };
+    promises.push(Plotly.react(div, [trace], layout, PLOT_CONFIG));
+  });
+  return promises;
+}
+
+// ------------------------------------------------------------------ distributions
+function renderDistributions(f) {
+  const grid = document.getElementById("dist-grid");
+  const planners = visiblePlanners();
+  return D.metrics.map((m) => {
+    const id = `dist-${m}`;
+    let div = document.getElementById(id);
+    if (!div) {
+      div = document.createElement("div");
+      div.id = id;
+      div.className = "chart";
+      grid.appendChild(div);
+    }
+    const traces = planners.map((p) => {
+      const y = f.rows.filter((r) => r.planner === p && r.status === "ok" && isNum(r[m]))
+        .map((r) => r[m]);
+      return {
+        type: "box", name: p, y, marker: { color: colorOf(p) },
+        boxpoints: y.length <= 300 ? "all" : "outliers", jitter: 0.4, pointpos: 0,
+        boxmean: true,
+      };
+    });
+    const layout = {
+      title: { text: m }, showlegend: false,
+      xaxis: { title: { text: "planner" }, type: "category" },
+      yaxis: { title: { text: label(m) } }, margin: { t: 45 },
+    };
+    return Plotly.react(div, traces, layout, PLOT_CONFIG);
+  });
+}
+
+// ------------------------------------------------------------------ paper table
+function renderPaper(f) {
+  const section = document.getElementById("paper");
+  section.hidden = !D.paper_table;
+  if (!D.paper_table) return;
+  const speeds = [...new Set(f.rows.map((r) => r.ego_speed_mps))].sort((a, b) => a - b);
+  const header = [
+    [{ text: "planner", rowspan: 2 }].concat(
+      speeds.map((v) => ({ text: `ego speed ${v} m/s`, colspan: 4 }))),
+    speeds.flatMap(() => ["AC (1/m)", "RT (s)", "CA", "SS"].map((text) => ({ text }))),
+  ];
+  const body = visiblePlanners().map((p) => {
+    const cells = [cell("th", p)];
+    for (const v of speeds) {
+      const r = f.rows.find((x) => x.planner === p && x.ego_speed_mps === v);
+      if (!r) {
+        for (let i = 0; i < 4; i++) cells.push(cell("td", "–"));
+      } else if (r.status !== "ok") {
+        for (let i = 0; i < 4; i++) cells.push(cell("td", "error", null));
+      } else {
+        const ca = !r.collision;
+        cells.push(cell("td", isNum(r.avg_curvature_1pm) ? r.avg_curvature_1pm.toExponential(1) : "–",
+          r.avg_curvature_1pm));
+        cells.push(cell("td", fmt(r.response_time_s, 2), r.response_time_s));
+        cells.push(cell("td", ca ? "yes" : "no", ca, ca ? "yes" : "no"));
+        cells.push(cell("td", r.safe_stop ? "yes" : "no", r.safe_stop, r.safe_stop ? "yes" : "no"));
+      }
+    }
+    return cells;
+  });
+  fillTable(document.getElementById("table-paper"), header, body);
+}
+
+// ------------------------------------------------------------------ run explorer
+function renderExplorerOptions(f) {
+  const select = document.getElementById("select-run");
+  const ids = f.rows.map((r) => r.run_id).filter((id) => id in D.traces);
+  const current = select.value;
+  select.replaceChildren(...ids.map((id) => {
+    const o = document.createElement("option");
+    o.value = id;
+    o.textContent = id;
+    return o;
+  }));
+  const note = document.getElementById("explorer-note");
+  const total = Object.keys(D.traces).length;
+  note.textContent = total === 0 ? "No traces in this results folder."
+    : `${ids.length} of ${total} traced runs pass the filters.`;
+  if (ids.length === 0) {
+    Plotly.purge("chart-path");
+    Plotly.purge("chart-signals");
+    document.getElementById("run-info").textContent = "";
+    return [];
+  }
+  select.value = ids.includes(current) ? current : ids[0];
+  return renderRun(select.value);
+}
+
+function traceRows(tr) {
+  return tr.t_s.map((_, i) => {
+    const r = {};
+    for (const c of Object.keys(tr)) r[c] = tr[c][i];
+    return r;
+  });
+}
+
+function renderRun(runId) {
+  const row = ROWS.find((r) => r.run_id === runId);
+  const rows = traceRows(D.traces[runId]);
+  const ego = rows.filter((r) => r.role === "ego");
+  document.getElementById("run-info").textContent =
+    `planner ${row.planner}, status ${row.status}, end ${row.end_reason || "–"}, `
+    + `collision ${row.collision ? "yes" : "no"}, safe stop ${row.safe_stop ? "yes" : "no"}`;
+
+  const byVehicle = new Map();
+  for (const r of rows) {
+    if (r.role === "ego") continue;
+    if (!byVehicle.has(r.vehicle_id)) byVehicle.set(r.vehicle_id, []);
+    byVehicle.get(r.vehicle_id).push(r);
+  }
+  const traces = [{
+    type: "scatter", mode: "lines", name: `ego (${row.planner})`, x: ego.map((r) => r.x_m),
+    y: ego.map((r) => r.y_m), line: { color: colorOf(row.planner), width: 3 },
+  }];
+  let trafficLegend = true;
+  for (const [vid, vr] of byVehicle) {
+    const cutter = vr[0].role === "cutter";
+    traces.push({
+      type: "scatter", mode: "lines", name: cutter ? `cutter ${vid}` : "traffic",
+      legendgroup: cutter ? vid : "traffic", showlegend: cutter || trafficLegend,
+      x: vr.map((r) => r.x_m), y: vr.map((r) => r.y_m),
+      line: cutter ? { color: "#ff7f0e", width: 2, dash: "dash" } : { color: "#aaa", width: 1 },
+    });
+    if (!cutter) trafficLegend = false;
+  }
+  if (isNum(row.stop_x_m) && isNum(row.stop_y_m)) {
+    traces.push({ type: "scatter", mode: "markers", name: "stop point", x: [row.stop_x_m],
+      y: [row.stop_y_m], marker: { symbol: "x", size: 11, color: "#000" } });
+  }
+  const xs = rows.map((r) => r.x_m).filter(isNum);
+  const x0 = Math.min(...xs);
+  const x1 = Math.max(...xs);
+  const edges = [0];
+  for (const w of D.lane_widths_m) edges.push(edges[edges.length - 1] + w);
+  const sw = isNum(row.shoulder_width_m) ? row.shoulder_width_m : 0;
+  const shapes = [{
+    type: "rect", name: "shoulder", xref: "x", yref: "y", x0, x1, y0: -sw, y1: 0,
+    fillcolor: "rgba(120,120,120,0.18)", line: { width: 0 }, layer: "below",
+  }, {
+    type: "line", name: "pavement edge", xref: "x", yref: "y", x0, x1, y0: -sw, y1: -sw,
+    line: { color: "#444", width: 1 },
+  }];
+  edges.forEach((y, i) => {
+    const outer = i === 0 || i === edges.length - 1;
+    shapes.push({
+      type: "line", name: outer ? "road edge" : "lane divider", xref: "x", yref: "y",
+      x0, x1, y0: y, y1: y, line: { color: "#444", width: outer ? 1.5 : 1, dash: outer ? "solid" : "dash" },
+    });
+  });
+  const pathLayout = {
+    title: { text: `Path of ${runId}` },
+    xaxis: { title: { text: label("x_m") } },
+    yaxis: { title: { text: label("y_m") }, range: [-sw - 1, edges[edges.length - 1] + 1] },
+    shapes, margin: { t: 45 }, legend: { orientation: "h" },
+  };
+  const p1 = Plotly.react("chart-path", traces, pathLayout, PLOT_CONFIG);
+
+  const t = ego.map((r) => r.t_s);
+  const signals = [["steer_rad", "y"], ["speed_mps", "y2"], ["ay_mps2", "y3"]].map(
+    ([c, ax]) => ({ type: "scatter", mode: "lines", name: c, x: t, y: ego.map((r) => r[c]),
+      xaxis: "x", yaxis: ax }));
+  const sigLayout = {
+    title: { text: `Ego signals of ${runId}` },
+    grid: { rows: 3, columns: 1, pattern: "coupled", roworder: "top to bottom" },
+    xaxis: { title: { text: label("t_s") } },
+    yaxis: { title: { text: label("steer_rad") } },
+    yaxis2: { title: { text: label("speed_mps") } },
+    yaxis3: { title: { text: label("ay_mps2") } },
+    showlegend: false, margin: { t: 45 },
+  };
+  const p2 = Plotly.react("chart-signals", signals, sigLayout, PLOT_CONFIG);
+  return [p1, p2];
+}
+
+// ------------------------------------------------------------------ filters and set-up
+function buildFilters() {
+  const box = document.getElementById("filter-planners");
+  D.planners.forEach((p, i) => {
+    const lab = document.createElement("label");
+    const input = document.createElement("input");
+    input.type = "checkbox";
+    input.id = `filter-planner-${i}`;
+    input.dataset.planner = p;
+    input.checked = true;
+    input.addEventListener("change", () => {
+      if (input.checked) STATE.planners.add(p); else STATE.planners.delete(p);
+      render();
+    });
+    lab.append(input, " " + p);
+    box.appendChild(lab);
+  });
+  const params = document.getElementById("filter-params");
+  for (const p of D.swept) {
+    const fs = document.createElement("fieldset");
+    const legend = document.createElement("legend");
+    legend.textContent = label(p);
+    fs.appendChild(legend);
+    const values = ROWS.map((r) => r[p]);
+    if (values.every((v) => v === null || typeof v === "number")) {
+      const nums = values.filter(isNum);
+      const lo = Math.min(...nums);
+      const hi = Math.max(...nums);
+      STATE.ranges[p] = { min: lo, max: hi, lo, hi };
+      for (const [end, v] of [["min", lo], ["max", hi]]) {
+        const lab = document.createElement("label");
+        const input = document.createElement("input");
+        input.type = "number";
+        input.step = "any";
+        input.id = `filter-${p}-${end}`;
+        input.value = String(v);
+        input.dataset.default = String(v);
+        input.addEventListener("change", () => {
+          const x = parseFloat(input.value);
+          STATE.ranges[p][end] = Number.isFinite(x) ? x : (end === "min" ? -Infinity : Infinity);
+          render();
+        });
+        lab.append(end + " ", input);
+        fs.appendChild(lab);
+      }
+    } else {
+      const distinct = [...new Set(values.map(String))].sort();
+      STATE.choices[p] = new Set(distinct);
+      distinct.forEach((v, i) => {
+        const lab = document.createElement("label");
+        const input = document.createElement("input");
+        input.type = "checkbox";
+        input.id = `filter-${p}-${i}`;
+        input.dataset.value = v;
+        input.checked = true;
+        input.addEventListener("change", () => {
+          if (input.checked) STATE.choices[p].add(v); else STATE.choices[p].delete(v);
+          render();
+        });
+        lab.append(input, " " + v);
+        fs.appendChild(lab);
+      });
+    }
+    params.appendChild(fs);
+  }
+  document.getElementById("filter-reset").addEventListener("click", () => {
+    STATE.planners = new Set(D.planners);
+    for (const input of document.querySelectorAll("#filters input")) {
+      if (input.type === "checkbox") input.checked = true;
+      else input.value = input.dataset.default;
+    }
+    for (const r of Object.values(STATE.ranges)) { r.min = r.lo; r.max = r.hi; }
+    for (const p of Object.keys(STATE.choices)) {
+      STATE.choices[p] = new Set(ROWS.map((r) => String(r[p])));
+    }
+    render();
+  });
+}
+
+function buildMapControls() {
+  const xs = document.getElementById("map-x");
+  const ys = document.getElementById("map-y");
+  const none = document.createElement("option");
+  none.value = "";
+  none.textContent = "(none)";
+  ys.appendChild(none);
+  for (const p of D.swept) {
+    for (const s of [xs, ys]) {
+      const o = document.createElement("option");
+      o.value = p;
+      o.textContent = label(p);
+      s.appendChild(o);
+    }
+  }
+  const has = (p) => D.swept.includes(p);
+  let pair = [D.swept[0], D.swept[1] || ""];
+  for (const [a, b] of [["gap_m", "lat_speed_mps"], ["ego_speed_mps", "mu"]]) {
+    if (has(a) && has(b)) { pair = [a, b]; break; }
+  }
+  if (D.swept.length) { xs.value = pair[0]; ys.value = pair[1]; }
+  for (const s of [xs, ys, document.getElementById("map-outcome")]) {
+    s.addEventListener("change", () => { track(renderMaps(filtered())); });
+  }
+  document.getElementById("select-run").addEventListener("change", (e) => {
+    track(renderRun(e.target.value));
+  });
+}
+
+window.dashboardRenders = 0;
+function track(promises) {
+  return Promise.all(promises || []).then(() => { window.dashboardRenders += 1; });
+}
+
+function render() {
+  const f = filtered();
+  document.getElementById("filter-count").textContent =
+    `${f.rows.length} of ${ROWS.length} runs shown.`;
+  const promises = [
+    ...renderHeadline(f), ...renderMaps(f), ...renderDistributions(f), ...renderExplorerOptions(f),
+  ];
+  renderPaper(f);
+  return track(promises);
+}
+
+function buildHeader() {
+  const m = D.meta;
+  const parts = [`${ROWS.length} runs`, `planners: ${D.planners.join(", ")}`];
+  if (D.swept.length) parts.push(`swept: ${D.swept.join(", ")}`);
+  if (m.created_utc) parts.push(`created ${m.created_utc}`);
+  if (m.spec_hash) parts.push(`spec ${String(m.spec_hash).slice(0, 12)}`);
+  if (m.master_seed !== undefined) parts.push(`seed ${m.master_seed}`);
+  document.getElementById("batch-meta").textContent = parts.join(" · ");
+  const warn = document.getElementById("warnings");
+  if (D.stale.length) {
+    const div = document.createElement("div");
+    div.className = "warning";
+    div.id = "warning-stale";
+    div.textContent = "The statistics files do not match runs.csv ("
+      + D.stale.join("; ") + "): every statistic below is recomputed from runs.csv.";
+    warn.appendChild(div);
+  }
+  const v = m.versions ? Object.entries(m.versions).map(([k, x]) => `${k} ${x}`).join(", ") : "";
+  document.getElementById("notes").textContent = [
+    ...D.notes, `results: ${m.results_dir}`, `built ${m.built_utc} with plotly ${m.plotly}`,
+    v ? `batch versions: ${v}` : "",
+  ].filter(Boolean).join(" · ");
+}
+
+buildHeader();
+buildFilters();
+buildMapControls();
+render().then(() => { window.dashboardReady = true; });
