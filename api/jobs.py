@@ -1,0 +1,271 @@
+"""The job runner: threads of the service that run queued jobs through the batch layer.
+
+Each runner thread takes the oldest queued job from the store, marks it
+``running`` and calls :func:`espp_traffic.batch.run_batch` on
+``DATA/jobs/<id>/`` with the configured worker processes (or Dask scheduler).
+The simulations run in the batch layer's worker processes, never in the
+service's own process, so the event loop stays free.
+
+Lifecycle of a job
+------------------
+``queued -> running -> succeeded | failed | cancelled``. A job is
+
+* ``succeeded`` when every run of its spec has a row in ``runs.csv`` (runs
+  whose row has ``status = error`` count in ``progress.failed``; they do not
+  fail the job);
+* ``cancelled`` when a cancel was asked for: nothing more is submitted, the
+  runs in flight finish and are kept;
+* ``failed`` when the batch layer raised, or the job passed the per-job time
+  limit (``job_time_limit_s``, wall-clock seconds summed over every attempt).
+
+Restarts and draining
+---------------------
+On start-up every job found ``running`` (the service was killed) is put back
+in the queue and resumed before the others; rerunning a spec into its folder
+skips the runs already in ``runs.csv``, so no finished run is lost or run
+twice. On :meth:`JobRunner.stop` (SIGTERM) nothing more is submitted, the runs
+in flight finish (up to ``drain_timeout_s``) and the job goes back to
+``queued``, to be resumed by the next start.
+
+After every job (whatever its end) ``summary.csv`` and ``comparison.csv`` are
+written from ``runs.csv`` when it holds at least one row.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from api.core.config import Settings
+from api.store import JobRecord, JobStore
+from espp_traffic.batch.spec import BatchSpec, parse_spec
+
+log = logging.getLogger("espp_traffic.api")
+
+RunBatch = Callable[..., Any]
+#: seconds between two progress writes to the store (the last one is always written)
+PROGRESS_EVERY_S = 0.1
+
+
+def count_runs(spec: BatchSpec) -> int:
+    """Number of runs ``spec`` expands into, without expanding it.
+
+    ``grid``: the product of the lengths of the list-valued entries (scenario
+    and planner parameters) times the number of planners; ``random``/``lhs``:
+    ``sampling.n`` times the number of planners.
+    """
+    if spec.sampling.method != "grid":
+        return int(spec.sampling.n or 0) * len(spec.planners)
+    n = 1
+    for entries in (spec.scenario, spec.planner_params):
+        for entry in entries.values():
+            if isinstance(entry, list):
+                n *= len(entry)
+    return n * len(spec.planners)
+
+
+def job_dir(settings: Settings, job_id: str) -> Path:
+    """``DATA/jobs/<id>/``: the job's results folder (the batch layer's files)."""
+    return settings.jobs_dir / job_id
+
+
+def count_rows(out_dir: Path) -> tuple[int, int]:
+    """``(rows, rows with status = error)`` of ``out_dir/runs.csv`` (0, 0 when absent)."""
+    from espp_traffic.batch.sink import read_rows
+
+    rows = read_rows(out_dir)
+    return len(rows), sum(r.get("status") != "ok" for r in rows)
+
+
+def _default_run_batch() -> RunBatch:
+    from espp_traffic.batch import run_batch
+
+    return run_batch
+
+
+class JobRunner:
+    """Runs queued jobs, ``settings.concurrent_jobs`` at a time, in daemon threads.
+
+    Parameters
+    ----------
+    settings, store
+        The service's settings and job store.
+    run_batch
+        The batch runner (default :func:`espp_traffic.batch.run_batch`); any
+        callable with its signature.
+    """
+
+    def __init__(
+        self, settings: Settings, store: JobStore, run_batch: RunBatch | None = None
+    ) -> None:
+        self.settings = settings
+        self.store = store
+        self._run_batch = run_batch
+        self._stopping = threading.Event()
+        self._wake = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self.resumed: list[str] = []
+
+    # ------------------------------------------------------------------ control
+
+    def start(self) -> None:
+        """Requeue jobs left ``running`` by a crash, then start the runner threads."""
+        self.resumed = self.store.requeue_running()
+        if self.resumed:
+            log.info("resuming %d job(s): %s", len(self.resumed), ", ".join(self.resumed))
+        for i in range(self.settings.concurrent_jobs):
+            t = threading.Thread(target=self._loop, name=f"espp-job-runner-{i}", daemon=True)
+            t.start()
+            self._threads.append(t)
+
+    def wake(self) -> None:
+        """Look for queued jobs now (called after a submission)."""
+        self._wake.set()
+
+    def stop(self, timeout_s: float | None = None) -> bool:
+        """Stop taking work, let the runs in flight end, wait for the threads.
+
+        Returns ``True`` when every runner thread ended within ``timeout_s``
+        (default ``settings.drain_timeout_s``).
+        """
+        self._stopping.set()
+        self._wake.set()
+        deadline = time.monotonic() + (
+            self.settings.drain_timeout_s if timeout_s is None else timeout_s
+        )
+        for t in self._threads:
+            t.join(max(0.0, deadline - time.monotonic()))
+        return not any(t.is_alive() for t in self._threads)
+
+    def begin_drain(self) -> None:
+        """Submit no more runs from now on (the signal handler calls this first)."""
+        self._stopping.set()
+        self._wake.set()
+
+    @property
+    def stopping(self) -> bool:
+        return self._stopping.is_set()
+
+    def alive(self) -> bool:
+        """``True`` while every runner thread is running (and not stopping)."""
+        return (
+            bool(self._threads)
+            and not self._stopping.is_set()
+            and all(t.is_alive() for t in self._threads)
+        )
+
+    # ------------------------------------------------------------------ work
+
+    def _loop(self) -> None:
+        while not self._stopping.is_set():
+            try:
+                job = self.store.claim_next()
+            except Exception:  # a locked or broken database: try again later
+                log.exception("could not claim a job")
+                job = None
+            if job is None:
+                self._wake.wait(self.settings.poll_interval_s)
+                self._wake.clear()
+                continue
+            self._wake.set()  # another thread may take the next queued job
+            self.run_job(job)
+
+    def run_job(self, job: JobRecord) -> str:
+        """Run one claimed job to its end; return the status it was left in."""
+        out = job_dir(self.settings, job.id)
+        started = time.monotonic()
+        limit_s = self.settings.job_time_limit_s
+        timed_out = False
+        last_write = 0.0
+
+        def elapsed() -> float:
+            return job.elapsed_s + (time.monotonic() - started)
+
+        def should_stop() -> bool:
+            nonlocal timed_out
+            if elapsed() > limit_s:
+                timed_out = True
+            return self._stopping.is_set() or timed_out or self.store.cancel_requested(job.id)
+
+        def progress(p: Any) -> None:
+            nonlocal last_write
+            now = time.monotonic()
+            if now - last_write < PROGRESS_EVERY_S and p.done < p.total:
+                return
+            last_write = now
+            rate_min = getattr(p, "rate_per_min", None)
+            rate = rate_min / 60.0 if rate_min is not None and math.isfinite(rate_min) else None
+            done, failed = p.done, p.failed
+            with contextlib.suppress(Exception):  # progress must never stop the batch
+                # `failed` of the batch layer counts this session only: add the earlier ones
+                failed = failed + failed_before
+                self.store.update_progress(
+                    job.id,
+                    done=done,
+                    failed=failed,
+                    total=p.total,
+                    rate_per_s=rate,
+                    eta_s=p.eta_s,
+                    elapsed_s=elapsed(),
+                )
+
+        error: str | None = None
+        failed_before = 0
+        try:
+            spec = parse_spec(job.spec, f"job {job.id}")
+            out.mkdir(parents=True, exist_ok=True)
+            done0, failed_before = count_rows(out)
+            self.store.update_progress(
+                job.id, done=done0, failed=failed_before, elapsed_s=job.elapsed_s
+            )
+            run_batch = self._run_batch or _default_run_batch()
+            run_batch(
+                spec,
+                out,
+                workers=self.settings.workers,
+                scheduler=self.settings.scheduler,
+                progress=progress,
+                should_stop=should_stop,
+                **({"run_fn": self.settings.run_fn} if self.settings.run_fn else {}),
+            )
+        except Exception as exc:
+            log.exception("job %s failed", job.id)
+            error = f"{type(exc).__name__}: {exc}"[:2000]
+        done, failed = count_rows(out) if out.is_dir() else (0, 0)
+        total = job.runs_total
+        if error is None and done < total and timed_out:
+            error = f"the job passed its time limit of {limit_s:g} s (job_time_limit_s)"
+        if error is not None:
+            status = "failed"
+        elif done >= total:
+            status = "succeeded"
+        elif self.store.cancel_requested(job.id):
+            status = "cancelled"
+        elif self._stopping.is_set():
+            status = "queued"  # drained: resumed by the next start
+        else:
+            status = "failed"
+            error = f"the batch ended with {done} of {total} runs"
+        if done:
+            self._write_statistics(out)
+        self.store.update_progress(
+            job.id, done=done, failed=failed, rate_per_s=None, eta_s=None, elapsed_s=elapsed()
+        )
+        self.store.finish(job.id, status, error=error, elapsed_s=elapsed())
+        log.info("job %s: %s (%d/%d runs, %d failed)", job.id, status, done, total, failed)
+        return status
+
+    @staticmethod
+    def _write_statistics(out: Path) -> None:
+        from espp_traffic.batch import write_statistics
+
+        try:
+            write_statistics(out)
+        except Exception:  # the runs are kept; the statistics are recomputed on request
+            log.exception("could not write the statistics of %s", out)

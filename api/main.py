@@ -1,0 +1,234 @@
+"""The app factory and ``espp-traffic serve``.
+
+``create_app(settings)`` builds the FastAPI app; nothing (settings, the job
+store, the runner threads, the trace process pool) exists before its lifespan
+starts. On start-up the store is opened (SQLite, WAL) and the job runner
+started (it resumes jobs a crash left ``running``); on shutdown (SIGTERM or
+Ctrl-C) the server stops accepting connections, the event streams end, the
+runner submits no more runs and waits for those in flight (up to
+``drain_timeout_s``), and the job is left ``queued`` for the next start.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures
+import logging
+import multiprocessing
+import threading
+from collections.abc import AsyncIterator, Callable
+from contextlib import asynccontextmanager
+from typing import Annotated, Any
+
+from fastapi import Depends, FastAPI
+from fastapi.openapi.docs import get_swagger_ui_html
+from fastapi.responses import HTMLResponse, JSONResponse
+
+from api.core.config import Settings
+from api.deps import require_token
+from api.jobs import JobRunner, RunBatch
+from api.routes import health, jobs
+from api.store import JobStore
+
+log = logging.getLogger("espp_traffic.api")
+
+API_VERSION = "1.0.0"
+
+
+class BodySizeLimit:
+    """ASGI middleware: 413 for a request body over ``max_bytes``.
+
+    A ``Content-Length`` over the limit is refused before anything is read;
+    a chunked body is read up to the limit and refused as soon as it passes.
+    """
+
+    def __init__(self, app: Any, max_bytes: int) -> None:
+        self.app = app
+        self.max_bytes = max_bytes
+
+    async def _refuse(self, send: Any) -> None:
+        body = (
+            b'{"detail":"the request body is larger than max_body_bytes ('
+            + str(self.max_bytes).encode()
+            + b' bytes)"}'
+        )
+        await send(
+            {
+                "type": "http.response.start",
+                "status": 413,
+                "headers": [
+                    (b"content-type", b"application/json"),
+                    (b"content-length", str(len(body)).encode()),
+                    (b"connection", b"close"),
+                ],
+            }
+        )
+        await send({"type": "http.response.body", "body": body})
+
+    async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
+        if scope["type"] != "http" or scope["method"] in ("GET", "HEAD", "OPTIONS"):
+            await self.app(scope, receive, send)
+            return
+        headers = dict(scope.get("headers") or [])
+        length = headers.get(b"content-length")
+        if length is not None and length.isdigit() and int(length) > self.max_bytes:
+            await self._refuse(send)
+            return
+        chunks: list[bytes] = []
+        size = 0
+        while True:
+            message = await receive()
+            if message["type"] == "http.disconnect":
+                return
+            chunk = message.get("body", b"")
+            size += len(chunk)
+            if size > self.max_bytes:
+                await self._refuse(send)
+                return
+            chunks.append(chunk)
+            if not message.get("more_body", False):
+                break
+        body = b"".join(chunks)
+        sent = False
+
+        async def replay() -> Any:
+            nonlocal sent
+            if not sent:
+                sent = True
+                return {"type": "http.request", "body": body, "more_body": False}
+            return await receive()
+
+        await self.app(scope, replay, send)
+
+
+def create_app(settings: Settings | None = None, *, run_batch: RunBatch | None = None) -> FastAPI:
+    """Build the service.
+
+    Parameters
+    ----------
+    settings
+        Default: ``Settings()`` (environment variables ``ESPP_*``), read now.
+    run_batch
+        The batch runner the job runner calls (default
+        :func:`espp_traffic.batch.run_batch`).
+    """
+    settings = settings if settings is not None else Settings()
+    draining = threading.Event()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        settings.jobs_dir.mkdir(parents=True, exist_ok=True)
+        settings.cache_dir.mkdir(parents=True, exist_ok=True)
+        store = JobStore(settings.db_path)
+        runner = JobRunner(settings, store, run_batch)
+        pool: list[concurrent.futures.ProcessPoolExecutor] = []
+        pool_lock = threading.Lock()
+
+        def trace_pool() -> concurrent.futures.ProcessPoolExecutor:
+            with pool_lock:
+                if not pool:
+                    pool.append(
+                        concurrent.futures.ProcessPoolExecutor(
+                            max_workers=settings.trace_workers,
+                            mp_context=multiprocessing.get_context("spawn"),
+                        )
+                    )
+                return pool[0]
+
+        app.state.store = store
+        app.state.runner = runner
+        app.state.trace_pool = trace_pool
+        runner.start()
+        try:
+            yield
+        finally:
+            draining.set()
+            if not runner.stop():
+                log.warning("runs still in flight after drain_timeout_s; they resume on restart")
+            for p in pool:
+                p.shutdown(wait=False, cancel_futures=True)
+            store.close()
+
+    app = FastAPI(
+        title="espp-traffic job service",
+        version=API_VERSION,
+        summary="Batches of emergency path-planner runs in SUMO traffic, as jobs.",
+        lifespan=lifespan,
+        openapi_url=None,
+        docs_url=None,
+        redoc_url=None,
+    )
+    app.state.settings = settings
+    app.state.draining = draining
+    app.include_router(health.router)
+    app.include_router(jobs.router)
+
+    @app.get("/openapi.json", include_in_schema=False, dependencies=[Depends(require_token)])
+    def openapi_schema() -> JSONResponse:
+        return JSONResponse(app.openapi())
+
+    @app.get("/docs", include_in_schema=False, dependencies=[Depends(require_token)])
+    def docs() -> HTMLResponse:
+        return get_swagger_ui_html(openapi_url="/openapi.json", title=app.title)
+
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    return app
+
+
+def _server_class() -> type:
+    import uvicorn
+
+    class DrainingServer(uvicorn.Server):
+        """uvicorn's server, telling the app to drain the moment a signal arrives."""
+
+        def __init__(self, config: uvicorn.Config, on_exit: Callable[[], None]) -> None:
+            super().__init__(config)
+            self._on_exit = on_exit
+
+        def handle_exit(self, sig: int, frame: Any) -> None:
+            self._on_exit()
+            super().handle_exit(sig, frame)
+
+    return DrainingServer
+
+
+def serve(settings: Settings) -> None:
+    """Run the service with uvicorn until SIGTERM or SIGINT (then drain and return)."""
+    import uvicorn
+
+    app = create_app(settings)
+
+    def on_exit() -> None:
+        app.state.draining.set()
+        runner = getattr(app.state, "runner", None)
+        if runner is not None:
+            runner.begin_drain()
+
+    config = uvicorn.Config(
+        app,
+        host=settings.host,
+        port=settings.port,
+        log_level="info",
+        timeout_graceful_shutdown=max(1, int(settings.events_interval_s * 4) + 1),
+        access_log=False,
+    )
+    _server_class()(config, on_exit).run()
+
+
+def cli_serve(args: argparse.Namespace) -> int:
+    """``espp-traffic serve [--host] [--port] [--workers N] [--data DIR]``."""
+    overrides: dict[str, Annotated[Any, "flag"]] = {}
+    for flag, field in (
+        ("host", "host"),
+        ("port", "port"),
+        ("workers", "workers"),
+        ("data", "data_dir"),
+    ):
+        value = getattr(args, flag, None)
+        if value is not None:
+            overrides[field] = value
+    logging.basicConfig(
+        level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s"
+    )
+    serve(Settings(**overrides))
+    return 0

@@ -1,0 +1,243 @@
+"""The result files of a job, as the service hands them out.
+
+``runs.csv``, ``summary.csv`` and ``comparison.csv`` are exactly the batch
+layer's files (``docs/results-schema.md``). While a job runs (or before it
+has ended), the statistics are recomputed by
+:func:`espp_traffic.batch.write_statistics` from a *snapshot* of the partial
+``runs.csv`` (its complete lines) in ``DATA/cache/<id>/``; the job's own
+folder is only ever written by the batch layer and the job runner. A snapshot
+is rebuilt only when ``runs.csv`` has grown, so repeated requests cost a file
+read.
+
+JSON forms are the CSV files read by pandas, one object per row (empty
+fields are ``null``; ``True``/``False`` are booleans).
+
+Traces are replayed: the run's ``RunSpec`` is rebuilt from the job's spec
+(``espp_traffic.batch.expand``), run again with ``trace=True`` in a worker
+process (the simulation is deterministic given the spec and seed), and the
+trace cached as ``DATA/cache/<id>/traces/<run_id>.csv``.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import shutil
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from api.core.config import Settings
+from api.jobs import job_dir
+from api.store import JobRecord
+from espp_traffic.batch.sink import COMPARISON_CSV, MANIFEST_JSON, RUNS_CSV, SUMMARY_CSV
+
+#: a run id (``espp_traffic.schema.RunSpec.run_id``), not starting with a dot
+RUN_ID_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}$"
+
+_locks: dict[str, threading.Lock] = {}
+_locks_guard = threading.Lock()
+
+
+@contextmanager
+def _job_lock(job_id: str) -> Iterator[None]:
+    with _locks_guard:
+        lock = _locks.setdefault(job_id, threading.Lock())
+    with lock:
+        yield
+
+
+class NoTrace(Exception):
+    """The replayed run produced no trace (it ended in an error)."""
+
+
+class DashboardUnavailable(Exception):
+    """``dashboards.build`` cannot be imported."""
+
+
+def complete_lines(path: Path) -> bytes:
+    """The file's bytes up to its last newline (a row being appended is left out)."""
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        return b""
+    if data and not data.endswith(b"\n"):
+        data = data[: data.rfind(b"\n") + 1]
+    return data
+
+
+def empty_runs_csv() -> bytes:
+    from espp_traffic.batch.sink import runs_columns
+
+    return (",".join(runs_columns()) + "\n").encode()
+
+
+def runs_csv(settings: Settings, job: JobRecord) -> bytes:
+    """The job's ``runs.csv`` (its complete lines; a header alone before the first run)."""
+    data = complete_lines(job_dir(settings, job.id) / RUNS_CSV)
+    return data or empty_runs_csv()
+
+
+def csv_to_records(data: bytes) -> list[dict[str, Any]]:
+    """CSV bytes as a list of row objects (pandas types; empty fields ``None``)."""
+    if not data.strip():
+        return []
+    frame = pd.read_csv(io.BytesIO(data), keep_default_na=False, na_values=[""])
+    if frame.empty:
+        return []
+    return json.loads(frame.to_json(orient="records", double_precision=15))
+
+
+@dataclass(frozen=True, slots=True)
+class Snapshot:
+    """A folder with a copy of the job's complete ``runs.csv`` lines and fresh statistics."""
+
+    path: Path
+    n_bytes: int
+
+
+def _snapshot_root(settings: Settings, job_id: str) -> Path:
+    return settings.cache_dir / job_id
+
+
+def _current_files(settings: Settings, job: JobRecord) -> Path | None:
+    """The job folder itself when its statistics are final and newer than its runs."""
+    out = job_dir(settings, job.id)
+    if not job.terminal:
+        return None
+    try:
+        runs_m = (out / RUNS_CSV).stat().st_mtime_ns
+        if (
+            min((out / SUMMARY_CSV).stat().st_mtime_ns, (out / COMPARISON_CSV).stat().st_mtime_ns)
+            < runs_m
+        ):
+            return None
+    except FileNotFoundError:
+        return None
+    return out
+
+
+def snapshot(settings: Settings, job: JobRecord) -> Snapshot:
+    """A snapshot of the job's results (rebuilt only when ``runs.csv`` has grown).
+
+    Call with the job's lock held (:func:`_job_lock`).
+    """
+    from espp_traffic.batch import write_statistics
+    from espp_traffic.batch.sink import open_results_dir
+    from espp_traffic.batch.spec import parse_spec
+
+    out = job_dir(settings, job.id)
+    data = complete_lines(out / RUNS_CSV)
+    root = _snapshot_root(settings, job.id)
+    target = root / f"snap-{len(data)}"
+    if (target / SUMMARY_CSV).is_file() and (target / COMPARISON_CSV).is_file():
+        return Snapshot(target, len(data))
+    tmp = root / f".tmp-{len(data)}-{os.getpid()}-{threading.get_ident()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    if (out / MANIFEST_JSON).is_file():
+        shutil.copyfile(out / MANIFEST_JSON, tmp / MANIFEST_JSON)
+    else:  # not started yet: the manifest the batch layer would write
+        from api.jobs import count_runs
+
+        spec = parse_spec(job.spec)
+        open_results_dir(tmp, spec, count_runs(spec))
+    (tmp / RUNS_CSV).write_bytes(data or empty_runs_csv())
+    if (out / "traces").is_dir():
+        os.symlink((out / "traces").resolve(), tmp / "traces")
+    write_statistics(tmp)
+    shutil.rmtree(target, ignore_errors=True)
+    os.replace(tmp, target)
+    for old in root.glob("snap-*"):
+        if old != target:
+            shutil.rmtree(old, ignore_errors=True)
+    return Snapshot(target, len(data))
+
+
+def statistics_csv(settings: Settings, job: JobRecord, which: str) -> bytes:
+    """``summary.csv`` or ``comparison.csv`` of the job (recomputed while it runs)."""
+    if which not in (SUMMARY_CSV, COMPARISON_CSV):
+        raise ValueError(f"which: {which!r}; allowed: {SUMMARY_CSV}, {COMPARISON_CSV}")
+    final = _current_files(settings, job)
+    if final is not None:
+        return (final / which).read_bytes()
+    with _job_lock(job.id):
+        snap = snapshot(settings, job)
+        return (snap.path / which).read_bytes()
+
+
+def summary_records(settings: Settings, job: JobRecord) -> list[dict[str, Any]] | None:
+    """The summary rows of an ended job, or ``None`` (no runs, or the file cannot be read)."""
+    try:
+        return csv_to_records(statistics_csv(settings, job, SUMMARY_CSV))
+    except (OSError, ValueError):
+        return None
+
+
+# ------------------------------------------------------------------------- dashboard
+
+
+def dashboard_html(settings: Settings, job: JobRecord) -> bytes:
+    """The job's dashboard page, rebuilt when ``runs.csv`` has grown.
+
+    Raises
+    ------
+    DashboardUnavailable
+        When ``dashboards.build.build_dashboard`` cannot be imported.
+    ValueError
+        When the dashboard builder refuses the folder (it names the problem).
+    """
+    try:
+        from dashboards.build import build_dashboard
+    except ImportError as exc:
+        raise DashboardUnavailable(f"the dashboard builder is not available: {exc}") from exc
+    with _job_lock(job.id):
+        snap = snapshot(settings, job)
+        page = snap.path / "dashboard.html"
+        if not page.is_file():
+            build_dashboard(snap.path, page)
+        return page.read_bytes()
+
+
+# ------------------------------------------------------------------------- traces
+
+
+def find_run(job: JobRecord, run_id: str) -> tuple[int, Any] | None:
+    """``(scenario_index, RunSpec)`` of ``run_id`` in the job's spec, or ``None``."""
+    from espp_traffic.batch import expand
+    from espp_traffic.batch.spec import parse_spec
+
+    for index, rs in expand(parse_spec(job.spec)):
+        if rs.run_id == run_id:
+            return index, rs
+    return None
+
+
+def trace_cache_path(settings: Settings, job_id: str, run_id: str) -> Path:
+    return _snapshot_root(settings, job_id) / "traces" / f"{run_id}.csv"
+
+
+def replay_trace(run_spec_json: str, run_fn: str | None, target: str) -> str:
+    """Worker-process entry: rerun one run with its trace and write it to ``target``.
+
+    Returns the path written. Raises :class:`NoTrace` (with the run's error)
+    when the run gives no trace.
+    """
+    from espp_traffic.batch.executor import resolve_run_fn
+    from espp_traffic.batch.sink import write_trace
+    from espp_traffic.schema import RunSpec
+
+    spec = RunSpec.model_validate_json(run_spec_json)
+    out = resolve_run_fn(run_fn)(spec, trace=True)
+    trace = getattr(out, "trace", None)
+    if trace is None:
+        result = getattr(out, "result", None)
+        raise NoTrace(getattr(result, "error", "") or "the run returned no trace")
+    path = Path(target)
+    return str(write_trace(path.parent, spec.run_id, trace, path=path))

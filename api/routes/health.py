@@ -1,0 +1,30 @@
+"""Liveness (``/healthz``, never needs a token) and readiness (``/readyz``)."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Depends, Response, status
+
+from api.deps import RunnerDep, StoreDep, require_token
+from api.models import Health, Readiness
+
+router = APIRouter(tags=["health"])
+
+
+@router.get("/healthz", response_model=Health, summary="The process answers")
+def healthz() -> Health:
+    return Health(status="ok")
+
+
+@router.get(
+    "/readyz",
+    response_model=Readiness,
+    summary="The job store answers and the job runner is alive",
+    dependencies=[Depends(require_token)],
+    responses={503: {"model": Readiness, "description": "not ready"}},
+)
+def readyz(store: StoreDep, runner: RunnerDep, response: Response) -> Readiness:
+    ok_store, ok_runner = store.ping(), runner.alive()
+    ready = ok_store and ok_runner
+    if not ready:
+        response.status_code = status.HTTP_503_SERVICE_UNAVAILABLE
+    return Readiness(status="ready" if ready else "not ready", store=ok_store, job_runner=ok_runner)
