@@ -29,10 +29,13 @@ the batch layer's.
 
 Choices made here (the contract is silent):
 
-- Outcome maps bin a numeric parameter by its distinct values when it has at
-  most ``MAX_DISCRETE_VALUES`` of them, otherwise into ``N_CONTINUOUS_BINS``
-  equal-width bins over its range in the whole batch, half-open
-  ``[low, high)`` with the last bin closed; bins do not move under filters.
+- Outcome maps use the intervals of ``summary.csv`` for a parameter the batch
+  layer cut into intervals, so the maps and the summary agree. Otherwise a
+  numeric parameter is binned by its distinct values when it has at most
+  ``MAX_DISCRETE_VALUES`` of them, else into ``N_CONTINUOUS_BINS``
+  equal-width bins over its range in the whole batch. Intervals are half-open
+  ``[low, high)`` with the last one closed, and values beyond the end edges
+  count in the end bins (as in the batch layer); bins do not move under filters.
 - Without a manifest, the swept parameters are the scenario columns of
   ``runs.csv`` holding more than one distinct value.
 - The paper's table (planner x ego speed) is shown when the manifest's name is
@@ -52,6 +55,7 @@ import contextlib
 import datetime as _dt
 import html
 import importlib
+import itertools
 import json
 import math
 import os
@@ -71,8 +75,8 @@ from espp_traffic.schema import RunResult, ScenarioParams
 
 ColumnKind = Literal["str", "int", "float", "bool"]
 
-MAX_DISCRETE_VALUES = 8
-N_CONTINUOUS_BINS = 6
+MAX_DISCRETE_VALUES = 10
+N_CONTINUOUS_BINS = 5
 MAX_TRACES = 200
 MAX_TRACE_STEPS = 1500
 TRACE_DECIMALS = 4
@@ -457,6 +461,29 @@ def parameter_bins(values: list[Any]) -> dict[str, Any]:
     return {"kind": "continuous", "edges": edges, "labels": labels}
 
 
+def bins_from_summary(summary: list[dict[str, Any]], param: str) -> dict[str, Any] | None:
+    """The intervals ``summary.csv`` uses for ``param`` (``None`` if it has none).
+
+    Only a complete, contiguous set of intervals (``bin_low < bin_high``, each
+    bin's ``bin_high`` the next one's ``bin_low``) is taken; point bins (a
+    discrete parameter) give ``None``.
+    """
+    rows = [r for r in summary if r["group"] == param]
+    spans: dict[tuple[float, float], str] = {}
+    for r in rows:
+        lo, hi = r["bin_low"], r["bin_high"]
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            return None
+        spans.setdefault((lo, hi), r["bin"])
+    if not spans:
+        return None
+    ordered = sorted(spans)
+    if any(not math.isclose(a[1], b[0]) for a, b in itertools.pairwise(ordered)):
+        return None
+    edges = [lo for lo, _ in ordered] + [ordered[-1][1]]
+    return {"kind": "continuous", "edges": edges, "labels": [spans[k] for k in ordered]}
+
+
 def is_paper_table(runs: dict[str, list[Any]], manifest: dict[str, Any] | None) -> bool:
     """Whether the batch is the paper's preset (name ``paper`` or one scenario per cell)."""
     if manifest is not None and manifest.get("name") == "paper":
@@ -637,7 +664,7 @@ def load_results(results_dir: Path) -> DashboardData:
         ignored = [p for p in manifest.get("swept", []) if p not in runs]
         if ignored:
             notes.append(f"swept parameters without a runs.csv column: {', '.join(ignored)}")
-    bins = {p: parameter_bins(runs[p]) for p in swept}
+    bins = {p: bins_from_summary(summary, p) or parameter_bins(runs[p]) for p in swept}
 
     traces: dict[str, dict[str, list[Any]]] = {}
     trace_dir = results_dir / "traces"

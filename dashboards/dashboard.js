@@ -25,6 +25,8 @@ const ROWS = D.runs.run_id.map((_, i) => {
 const STATE = { planners: new Set(D.planners), ranges: {}, choices: {} };
 
 function label(col) { return D.labels[col] || col; }
+// chart titles sit left, clear of the mode bar on the right
+function chartTitle(text) { return { text, x: 0.02, xanchor: "left" }; }
 function colorOf(planner) { return PALETTE[D.planners.indexOf(planner) % PALETTE.length]; }
 function isNum(v) { return typeof v === "number" && Number.isFinite(v); }
 
@@ -179,7 +181,7 @@ function renderHeadline(f) {
     };
   });
   const layout = {
-    title: { text: "Collision and safe-stop rate (95 % Wilson intervals)" },
+    title: chartTitle("Collision and safe-stop rate (95 % Wilson intervals)"),
     barmode: "group",
     xaxis: { title: { text: "planner" }, type: "category" },
     yaxis: { title: { text: "rate (fraction of ok runs, –)" }, range: [0, 1.05] },
@@ -232,10 +234,10 @@ function binIndex(param, v) {
   const b = D.bins[param];
   if (b.kind === "discrete") return b.values.findIndex((x) => x === v);
   if (!isNum(v)) return -1;
+  // half-open [e_i, e_i+1), the last bin closed; values beyond the ends count in the end bins
   const e = b.edges;
-  if (v < e[0] || v > e[e.length - 1]) return -1;
-  for (let i = e.length - 2; i >= 0; i--) if (v >= e[i]) return i;
-  return -1;
+  for (let i = e.length - 2; i >= 1; i--) if (v >= e[i]) return i;
+  return 0;
 }
 
 function mapGrid(rows, planner, xp, yp, outcome) {
@@ -293,7 +295,7 @@ function renderMaps(f) {
       hovertemplate: "%{x} / %{y}: %{z:.3f} (%{text})<extra></extra>",
     };
     const layout = {
-      title: { text: `${p}: ${OUTCOME_LABEL[outcome]}` },
+      title: chartTitle(`${p}: ${OUTCOME_LABEL[outcome]}`),
       xaxis: { title: { text: label(xp) }, type: "category", automargin: true },
       yaxis: { title: { text: yp ? label(yp) : "" }, type: "category", automargin: true },
       margin: { t: 45 },
@@ -326,7 +328,7 @@ function renderDistributions(f) {
       };
     });
     const layout = {
-      title: { text: m }, showlegend: false,
+      title: chartTitle(m), showlegend: false,
       xaxis: { title: { text: "planner" }, type: "category" },
       yaxis: { title: { text: label(m) } }, margin: { t: 45 },
     };
@@ -422,7 +424,7 @@ function renderRun(runId) {
   for (const [vid, vr] of byVehicle) {
     const cutter = vr[0].role === "cutter";
     traces.push({
-      type: "scatter", mode: "lines", name: cutter ? `cutter ${vid}` : "traffic",
+      type: "scatter", mode: "lines", name: cutter ? (vid === "cutter" ? "cutter" : `cutter ${vid}`) : "traffic",
       legendgroup: cutter ? vid : "traffic", showlegend: cutter || trafficLegend,
       x: vr.map((r) => r.x_m), y: vr.map((r) => r.y_m),
       line: cutter ? { color: "#ff7f0e", width: 2, dash: "dash" } : { color: "#aaa", width: 1 },
@@ -454,7 +456,7 @@ function renderRun(runId) {
     });
   });
   const pathLayout = {
-    title: { text: `Path of ${runId}` },
+    title: chartTitle(`Path of ${runId}`),
     xaxis: { title: { text: label("x_m") } },
     yaxis: { title: { text: label("y_m") }, range: [-sw - 1, edges[edges.length - 1] + 1] },
     shapes, margin: { t: 45 }, legend: { orientation: "h" },
@@ -466,7 +468,7 @@ function renderRun(runId) {
     ([c, ax]) => ({ type: "scatter", mode: "lines", name: c, x: t, y: ego.map((r) => r[c]),
       xaxis: "x", yaxis: ax }));
   const sigLayout = {
-    title: { text: `Ego signals of ${runId}` },
+    title: chartTitle(`Ego signals of ${runId}`),
     grid: { rows: 3, columns: 1, pattern: "coupled", roworder: "top to bottom" },
     xaxis: { title: { text: label("t_s") } },
     yaxis: { title: { text: label("steer_rad") } },

@@ -7,6 +7,7 @@ checked against a closed form computed here, apart from the page's own code.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from dataclasses import dataclass
@@ -20,6 +21,8 @@ from espp_traffic.schema import RunResult
 
 PLANNERS = ["cpf_cs", "apf_fb", "espp_apf"]
 GAPS_M = [5.0, 10.0, 15.0]
+#: The lateral-speed intervals of summary.csv (as for a spec drawing it from U(0.5, 3.0)).
+LAT_EDGES = [0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
 N_SCENARIOS = 12
 TRACED = ["espp_apf-0", "cpf_cs-1"]
 METRICS = (
@@ -77,7 +80,9 @@ TRACE_COLUMNS = [
 
 
 def wilson_ref(k: int, n: int, z: float = 1.959964) -> tuple[float, float, float]:
-    """Wilson score interval written from the textbook closed form."""
+    """Wilson score interval written from the textbook closed form (NaN for n = 0)."""
+    if n == 0:
+        return math.nan, math.nan, math.nan
     p = k / n
     a = p + z * z / (2 * n)
     b = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
@@ -178,7 +183,12 @@ def summary_rows(runs: pd.DataFrame, planners: list[str]) -> pd.DataFrame:
         mine = runs[runs["planner"] == planner]
         groups = [("all", "all", None, None, mine)]
         for gap in GAPS_M:
-            groups.append(("gap_m", f"{gap:g}", None, None, mine[mine["gap_m"] == gap]))
+            groups.append(("gap_m", f"{gap:g}", gap, gap, mine[mine["gap_m"] == gap]))
+        for b, (lo, hi) in enumerate(itertools.pairwise(LAT_EDGES)):
+            last = b == len(LAT_EDGES) - 2
+            v = mine["lat_speed_mps"]
+            sel = mine[(v >= lo) & ((v <= hi) if last else (v < hi))]
+            groups.append(("lat_speed_mps", f"[{lo:g}, {hi:g}{']' if last else ')'}", lo, hi, sel))
         for group, bin_label, low, high, sel in groups:
             ok = sel[sel["status"] == "ok"]
             n = len(ok)

@@ -94,9 +94,31 @@ def test_continuous_parameter_bins_are_equal_width() -> None:
     bins = build.parameter_bins(values)
     assert bins["kind"] == "continuous"
     width = (2.8 - 0.6) / build.N_CONTINUOUS_BINS
-    assert bins["edges"] == pytest.approx([0.6 + i * width for i in range(7)])
-    assert bins["labels"][0] == "[0.6, 0.9667)"
-    assert bins["labels"][-1] == "[2.433, 2.8]"
+    assert bins["edges"] == pytest.approx([0.6 + i * width for i in range(6)])
+    assert bins["labels"][0] == "[0.6, 1.04)"
+    assert bins["labels"][-1] == "[2.36, 2.8]"
+
+
+def test_maps_use_the_intervals_of_the_summary(batch: fx.Batch) -> None:
+    data = load_results(batch.path)
+    assert data.bins["lat_speed_mps"] == {
+        "kind": "continuous",
+        "edges": fx.LAT_EDGES,
+        "labels": ["[0.5, 1)", "[1, 1.5)", "[1.5, 2)", "[2, 2.5)", "[2.5, 3]"],
+    }
+    # gap_m has point bins in the summary: binned by its values
+    assert data.bins["gap_m"]["kind"] == "discrete"
+    assert data.bins["gap_m"]["values"] == fx.GAPS_M
+
+
+def test_summary_intervals_with_a_hole_are_not_used() -> None:
+    rows = [
+        {"group": "mu", "bin": "[0.1, 0.5)", "bin_low": 0.1, "bin_high": 0.5},
+        {"group": "mu", "bin": "[0.6, 1.0]", "bin_low": 0.6, "bin_high": 1.0},
+    ]
+    assert build.bins_from_summary(rows, "mu") is None
+    assert build.bins_from_summary(rows[:1], "mu")["edges"] == [0.1, 0.5]
+    assert build.bins_from_summary(rows, "gap_m") is None
 
 
 def test_discrete_parameter_bins_hold_each_value() -> None:
