@@ -1,0 +1,712 @@
+r"""Lateral model predictive controller (paper Sec. V, Eq. 22-30), solved with OSQP.
+
+The model
+---------
+The 2-DOF linear bicycle of Eq. (22)-(23) with state
+:math:`x = [Y, \beta, \psi, \dot\psi]^T` and input the front road-wheel angle
+:math:`u = \delta_f`, discretised as printed in Eq. (24)-(25) (forward Euler,
+sampling time :math:`T_s`):
+
+.. math::
+
+    A = \begin{bmatrix}
+        1 & T_s V & T_s V & 0 \\
+        0 & 1 - T_s \frac{C_r + C_f}{m V} & 0 & T_s \frac{C_r l_r - C_f l_f}{m V^2} - T_s \\
+        0 & 0 & 1 & T_s \\
+        0 & T_s \frac{C_r l_r - C_f l_f}{I_z} & 0 & 1 - T_s \frac{C_r l_r^2 + C_f l_f^2}{I_z V}
+    \end{bmatrix},\qquad
+    B = \begin{bmatrix} 0 \\ T_s \frac{C_f}{m V} \\ 0 \\ T_s \frac{C_f l_f}{I_z} \end{bmatrix}.
+
+The first row is the paper's small-angle kinematics
+:math:`Y_{k+1} = Y_k + T_s V (\beta_k + \psi_k)`. ``A`` and ``B`` are rebuilt
+at every call from the current speed ``V``, which falls under braking.
+
+Low speed (the paper is silent). The matrices divide by ``V`` and the
+sideslip and yaw-rate modes decay at rates :math:`k_\beta = (C_f + C_r)/(mV)`
+and :math:`k_r = (C_f l_f^2 + C_r l_r^2)/(I_z V)` (about ``204 / V`` 1/s for
+the sedan), so forward Euler loses accuracy once :math:`T_s \max(k_\beta,
+k_r)` nears 1 and is unstable beyond 2 (reference-facts, "Numerics"). This
+module therefore uses the printed forward-Euler matrices while
+:math:`T_s \max(k_\beta, k_r) \le` ``MPCParams.forward_euler_max_decay``
+(0.5 by default: about 4 m/s for the sedan) and switches to backward Euler
+below, :math:`A = (I - T_s A_c)^{-1}`, :math:`B = T_s A B_c`, whose
+eigenvalues lie inside the unit circle at any speed. Below
+``MPCParams.v_guard_mps`` no QP is solved at all: the steering is held and
+the result's status is ``"low_speed"``.
+
+Cornering stiffnesses are the axle values
+``VehicleParams.cornering_stiffness_n_per_rad(mu)`` (the Magic Formula slope
+at zero slip and static load) with the controller's ``mu``, so the model
+matches the plant's linearisation on that road.
+
+The QP (Eq. 26, Eq. 30)
+-----------------------
+Decision variables :math:`z = [\Delta u_0, \dots, \Delta u_{N_c-1}, \epsilon]`.
+The input is :math:`u_k = u_{-1} + \sum_{i \le \min(k, N_c - 1)} \Delta u_i`
+(Eq. 30e), held after the control horizon. With the unit step response
+:math:`S_m = \sum_{l=0}^{m-1} A^l B` the prediction for
+:math:`k = 1, \dots, N_p` is
+
+.. math::
+
+    x_k = \underbrace{A^k x_0 + S_k u_{-1}}_{f_k} + \sum_{i=0}^{k-1} S_{k-i} \Delta u_i
+        = f_k + \Theta_k \Delta u .
+
+The cost (Eq. 26) is
+
+.. math::
+
+    J = \sum_{k=1}^{N_p} q_y (Y_k - Y^d_k)^2 + q_\psi (\psi_k - \psi^d_k)^2
+        + \sum_{i=0}^{N_c-1} r \, \Delta u_i^2 + \lambda \epsilon .
+
+The paper's ``Q`` is 2x2 (``diag(0.01, 0.001)``) although its ``C`` selects
+:math:`(Y, \beta, \dot\psi)`; it is read here as the weights on the tracked
+lateral position and heading of the reference path, ``q_y`` and ``q_psi``.
+In OSQP form :math:`\tfrac12 z^T P z + q^T z` this is
+:math:`P_{\Delta u} = 2 (\Theta^T \bar Q \Theta + r I)`,
+:math:`q_{\Delta u} = 2 \Theta^T \bar Q (f - x^d)`, :math:`q_\epsilon = \lambda`
+plus ``MPCParams.slack_quad_weight`` :math:`\rho` on :math:`\epsilon^2`
+(see below). Subject to
+
+* (30c) :math:`|\Delta u_i| \le \Delta u_{max}`, :math:`i < N_c`;
+* (30d) :math:`|u_k| \le u_{max}`, :math:`k < N_c` (``u`` is constant after);
+* :math:`\epsilon \ge 0`;
+* (30f) for :math:`k = 1..N_p`: the lateral position softened by the slack,
+  :math:`Y_{lo} - \epsilon \le Y_k \le Y_u + \epsilon`, with
+  :math:`Y_{lo} = Y_l` normally and :math:`Y_{esl}` when ``emergency`` is
+  true (two rows, :math:`Y + \epsilon \ge Y_{lo}` and
+  :math:`Y - \epsilon \le Y_u`); and hard bounds
+  :math:`|\beta_k| \le \beta_{max}`, :math:`|\psi_k| \le \psi_{max}` (Table II),
+  :math:`|\dot\psi_k| \le \dot\psi_{max}`, each widened at step ``k`` to the
+  free response :math:`f_k` where that already lies beyond it:
+  :math:`\min(lo, f_k) \le x_k \le \max(hi, f_k)`.
+
+Choices where the paper is silent:
+
+* Sideslip bound :math:`\beta_{max} = \arctan(0.02 \mu g)` (about 0.19 rad,
+  11 deg, on a dry road): the usual stability-control rule of thumb for the
+  sideslip beyond which a passenger car's yaw response stops being linear.
+* Yaw-rate bound :math:`\dot\psi_{max} = \mu g / V`: the steady-state yaw rate
+  at which the lateral acceleration :math:`V \dot\psi` reaches the friction
+  limit.
+* Only ``Y`` carries the slack. The sideslip, heading and yaw-rate bounds
+  are hard but widened to the free response, so that :math:`\Delta u = 0`
+  is always feasible (the first predicted steps cannot be changed by the
+  input, and a state already beyond a bound would otherwise make the QP
+  infeasible) while the input may not push a channel further past its
+  bound than doing nothing would. Softening every channel with the one
+  slack was tried first: ADMM then crawled (over 20,000 iterations) on a
+  car already turning faster than :math:`\mu g / V`.
+* The paper's slack cost is linear, :math:`\lambda\epsilon` with
+  :math:`\lambda = 0.15`. With Table II's tracking weights a linear penalty
+  that small is not exact: a reference a metre beyond the road edge pulls
+  harder than 0.15 per metre, so the car followed it about 1 m onto the
+  shoulder in normal mode. A quadratic term :math:`\rho \epsilon^2`
+  (default :math:`\rho = 10`) is added beside it: on that test the
+  overshoot of the bound falls to about 2 cm. Larger :math:`\rho` (100,
+  1000) tightens the bound further but slows OSQP's convergence until it
+  fails; ``slack_quad_weight=0`` gives the paper's cost alone.
+* ``u_prev_rad`` beyond :math:`\pm u_{max}` (the actuator allows more) is
+  clipped to the bound before the QP, which would otherwise be infeasible.
+
+Solver use: the CSC patterns of ``P`` (upper triangle) and of the constraint
+matrix are built here with every structurally nonzero entry present
+(explicit zeros kept), ``setup`` runs once per controller, and every step
+calls ``update(q=, l=, u=, Px=, Ax=)`` with values only and a warm-started
+``solve``. Any status other than ``solved`` / ``solved inaccurate`` is a
+failure: the result has ``ok=False``, the OSQP status string and the
+previous steering angle (hold). Nothing is printed or raised.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from espp_traffic.vehicle.params import G_MPS2, VehicleParams
+
+__all__ = [
+    "STATUS_INVALID_INPUT",
+    "STATUS_LOW_SPEED",
+    "LateralBounds",
+    "LateralMPC",
+    "MPCParams",
+    "MPCResult",
+    "discrete_lateral_model",
+]
+
+STATUS_LOW_SPEED = "low_speed"
+STATUS_INVALID_INPUT = "invalid_input"
+_OK_STATUSES = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+
+# Output channels bounded in (30f), in state order: Y, beta, psi, yaw rate.
+_N_X = 4
+_IY, _IBETA, _IPSI, _IR = 0, 1, 2, 3
+
+
+def _positive(name: str, value: float) -> None:
+    if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+        raise ValueError(f"{name}: must be a positive finite number, got {value!r}")
+
+
+def _non_negative(name: str, value: float) -> None:
+    if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+        raise ValueError(f"{name}: must be a finite number >= 0, got {value!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class MPCParams:
+    """Parameters of the lateral MPC.
+
+    Parameters
+    ----------
+    n_p, n_c
+        Prediction and control horizons in steps, ``1 <= n_c <= n_p``.
+    t_s
+        Sampling time in seconds (> 0).
+    du_max_rad, u_max_rad
+        Steering increment per step and steering angle bounds (30c, 30d).
+    psi_max_rad
+        Heading bound.
+    slack_weight
+        Linear slack weight ``lambda`` of Eq. (26).
+    q_y, q_psi
+        Tracking weights on lateral position (1/m^2) and heading (1/rad^2).
+    r_du
+        Weight on the steering increments (1/rad^2).
+    slack_quad_weight
+        Quadratic slack weight ``rho`` added beside ``lambda`` (not in the
+        paper; see the module docstring). ``0`` gives the paper's cost alone.
+    beta_max_rad
+        Sideslip bound; ``None`` means ``atan(0.02 mu g)``.
+    lat_accel_max_mps2
+        Lateral acceleration behind the yaw-rate bound ``a / V``; ``None``
+        means ``mu g``.
+    v_guard_mps
+        Below this speed no QP is solved and the steering is held.
+    forward_euler_max_decay
+        Forward Euler (Eq. 24-25 as printed) is used while ``T_s`` times the
+        faster of the sideslip and yaw-rate decay rates is at most this value,
+        in ``(0, 1]``; backward Euler below.
+    osqp_max_iter, osqp_eps_abs, osqp_eps_rel, osqp_polishing, osqp_check_termination
+        OSQP settings (termination is checked every ``osqp_check_termination``
+        iterations; OSQP's default of 25 would make 25 the fewest iterations).
+    """
+
+    n_p: int = 20  # Table II
+    n_c: int = 5  # Table II
+    t_s: float = 0.01  # Table II, 10 ms
+    du_max_rad: float = 0.015  # Table II
+    u_max_rad: float = 0.2  # Table II
+    psi_max_rad: float = 0.4  # Table II
+    slack_weight: float = 0.15  # Table II, lambda
+    q_y: float = 0.01  # Table II, Q[0, 0]
+    q_psi: float = 0.001  # Table II, Q[1, 1]
+    r_du: float = 0.1  # Table II, R
+    slack_quad_weight: float = 10.0  # not in the paper: see the module docstring
+    beta_max_rad: float | None = None  # None: atan(0.02 mu g)
+    lat_accel_max_mps2: float | None = None  # None: mu g
+    v_guard_mps: float = 1.0
+    forward_euler_max_decay: float = 0.5
+    osqp_max_iter: int = 4000
+    osqp_eps_abs: float = 1e-4
+    osqp_eps_rel: float = 1e-4
+    osqp_polishing: bool = False
+    osqp_check_termination: int = 5
+
+    def __post_init__(self) -> None:
+        for name in ("n_p", "n_c", "osqp_max_iter", "osqp_check_termination"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
+                raise ValueError(f"{name}: must be an integer >= 1, got {value!r}")
+        if self.n_c > self.n_p:
+            raise ValueError(f"n_c: must lie in [1, n_p={self.n_p}], got {self.n_c}")
+        for name in ("t_s", "du_max_rad", "u_max_rad", "psi_max_rad", "v_guard_mps"):
+            _positive(name, getattr(self, name))
+        for name in ("osqp_eps_abs", "osqp_eps_rel"):
+            _positive(name, getattr(self, name))
+        for name in ("slack_weight", "q_y", "q_psi", "slack_quad_weight"):
+            _non_negative(name, getattr(self, name))
+        _positive("r_du", self.r_du)
+        for name in ("beta_max_rad", "lat_accel_max_mps2"):
+            value = getattr(self, name)
+            if value is not None:
+                _positive(name, value)
+        if not (0.0 < self.forward_euler_max_decay <= 1.0):
+            raise ValueError(
+                f"forward_euler_max_decay: must lie in (0, 1], got {self.forward_euler_max_decay}"
+            )
+        if not isinstance(self.osqp_polishing, bool):
+            raise ValueError(f"osqp_polishing: must be a bool, got {self.osqp_polishing!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class LateralBounds:
+    """Bounds on the centre of gravity's lateral position (planner frame).
+
+    ``y_esl_m <= y_lower_m < y_upper_m``: the lower bound is ``y_lower_m``
+    normally and ``y_esl_m`` in an emergency (Eq. 30f).
+    """
+
+    y_lower_m: float
+    y_esl_m: float
+    y_upper_m: float
+
+    def __post_init__(self) -> None:
+        for name in ("y_lower_m", "y_esl_m", "y_upper_m"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value)):
+                raise ValueError(f"{name}: must be a finite number, got {value!r}")
+        if not self.y_lower_m < self.y_upper_m:
+            raise ValueError(
+                f"y_upper_m: must exceed y_lower_m={self.y_lower_m}, got {self.y_upper_m}"
+            )
+        if not self.y_esl_m <= self.y_lower_m:
+            raise ValueError(
+                f"y_esl_m: must lie at or below y_lower_m={self.y_lower_m}, got {self.y_esl_m}"
+            )
+
+
+@dataclass(frozen=True, slots=True)
+class MPCResult:
+    """Outcome of one MPC step.
+
+    ``status`` is the OSQP status string (``"solved"``, ``"solved
+    inaccurate"``, ``"maximum iterations reached"``, ...), or ``"low_speed"``
+    / ``"invalid_input"`` when no QP was solved. When ``ok`` is false,
+    ``steer_rad`` is the held previous angle, ``delta_u_rad`` and ``slack``
+    are 0 and ``y_pred_m`` is the prediction under that held angle (NaN for
+    invalid input). ``solve_time_s`` is the wall time of the whole call
+    (model rebuild, QP update and solve).
+    """
+
+    status: str
+    ok: bool
+    steer_rad: float
+    delta_u_rad: float
+    slack: float
+    iterations: int
+    solve_time_s: float
+    y_pred_m: np.ndarray
+
+
+def discrete_lateral_model(
+    vehicle: VehicleParams,
+    speed_mps: float,
+    t_s: float,
+    *,
+    mu: float = 1.0,
+    forward_euler_max_decay: float = 0.5,
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Discrete ``A``, ``B`` of the 2-DOF bicycle at speed ``V``.
+
+    Forward Euler as printed in Eq. (24)-(25) while
+    ``t_s * max(k_beta, k_r) <= forward_euler_max_decay`` with
+    ``k_beta = (C_f + C_r) / (m V)``, ``k_r = (C_f l_f^2 + C_r l_r^2) / (I_z V)``;
+    otherwise backward Euler ``A = (I - t_s A_c)^-1``, ``B = t_s A B_c`` of the
+    continuous model (Eq. 22-23 with the kinematics ``Y' = V (beta + psi)``,
+    ``psi' = r``).
+
+    Returns
+    -------
+    A : (4, 4) ndarray
+    B : (4,) ndarray
+    forward_euler : bool
+        Whether the printed forward-Euler matrices were used.
+    """
+    _positive("speed_mps", speed_mps)
+    cf, cr = vehicle.cornering_stiffness_n_per_rad(mu)
+    m, iz = vehicle.mass_kg, vehicle.yaw_inertia_kgm2
+    lf, lr = vehicle.lf_m, vehicle.lr_m
+    v = float(speed_mps)
+    k_beta = (cr + cf) / (m * v)
+    k_r = (cr * lr**2 + cf * lf**2) / (iz * v)
+    a_br = (cr * lr - cf * lf) / (m * v**2) - 1.0
+    a_rb = (cr * lr - cf * lf) / iz
+    b_beta = cf / (m * v)
+    b_r = cf * lf / iz
+    if t_s * max(k_beta, k_r) <= forward_euler_max_decay:
+        a = np.array(
+            [
+                [1.0, t_s * v, t_s * v, 0.0],  # Eq. (24): Y + T_s V beta + T_s V psi
+                [0.0, 1.0 - t_s * k_beta, 0.0, t_s * a_br],
+                [0.0, 0.0, 1.0, t_s],
+                [0.0, t_s * a_rb, 0.0, 1.0 - t_s * k_r],
+            ]
+        )
+        b = np.array([0.0, t_s * b_beta, 0.0, t_s * b_r])  # Eq. (24)
+        return a, b, True
+    a_c = np.array(
+        [
+            [0.0, v, v, 0.0],
+            [0.0, -k_beta, 0.0, a_br],
+            [0.0, 0.0, 0.0, 1.0],
+            [0.0, a_rb, 0.0, -k_r],
+        ]
+    )
+    b_c = np.array([0.0, b_beta, 0.0, b_r])
+    a = np.linalg.inv(np.eye(_N_X) - t_s * a_c)
+    return a, t_s * (a @ b_c), False
+
+
+class LateralMPC:
+    """Lateral path-tracking MPC of the paper's Sec. V (Eq. 22-30).
+
+    Parameters
+    ----------
+    params
+        Horizons, weights and bounds (Table II defaults).
+    vehicle
+        Mass, inertia, axle distances and tyre data of the ego.
+    bounds
+        Bounds on the lateral position of the centre of gravity.
+    mu
+        Road friction: scales the cornering stiffnesses and sets the default
+        sideslip and yaw-rate bounds.
+
+    Notes
+    -----
+    The OSQP workspace is set up once here; :meth:`solve` then only updates
+    values. One controller serves one vehicle in one loop (not thread-safe).
+    """
+
+    def __init__(
+        self,
+        params: MPCParams,
+        vehicle: VehicleParams,
+        bounds: LateralBounds,
+        mu: float = 1.0,
+    ) -> None:
+        _positive("mu", mu)
+        self.params = params
+        self.vehicle = vehicle
+        self.bounds = bounds
+        self.mu = float(mu)
+        p = params
+        n_p, n_c = p.n_p, p.n_c
+        self._beta_max_rad = (
+            p.beta_max_rad if p.beta_max_rad is not None else math.atan(0.02 * mu * G_MPS2)
+        )
+        self._lat_accel_max_mps2 = (
+            p.lat_accel_max_mps2 if p.lat_accel_max_mps2 is not None else mu * G_MPS2
+        )
+
+        # Theta[k, :, i] = S[k + 1 - i] (row k is prediction step k + 1; S[0] = 0).
+        kk, ii = np.meshgrid(np.arange(n_p), np.arange(n_c), indexing="ij")
+        self._toeplitz_idx = np.maximum(kk + 1 - ii, 0)
+        causal = (kk + 1 - ii) > 0  # (n_p, n_c): entries that can be nonzero
+
+        # Square roots of the tracking weights on the tracked channels (Y, psi).
+        self._sqrt_w = np.sqrt(np.array((p.q_y, p.q_psi)))
+        self._tracked = np.array((_IY, _IPSI))
+        # Flat indices into S (n_p + 1, 4) and its tracked columns (n_p + 1, 2).
+        toep = self._toeplitz_idx
+        self._theta_y_idx = toep * _N_X + _IY  # (n_p, n_c)
+        self._theta_w_idx = (toep[:, None, :] * 2 + np.arange(2)[None, :, None]).reshape(
+            2 * n_p, n_c
+        )
+        # Per-step output bounds in (step, state) order (Eq. 30f); Y_lo and the yaw-rate
+        # bound are rewritten every step.
+        beta_max, psi_max = self._beta_max_rad, p.psi_max_rad
+        self._lo_tpl = np.tile((bounds.y_lower_m, -beta_max, -psi_max, 0.0), n_p)
+        self._hi_tpl = np.tile((bounds.y_upper_m, beta_max, psi_max, 0.0), n_p)
+        self._lo_work = np.empty(_N_X * n_p)
+        self._hi_work = np.empty(_N_X * n_p)
+
+        # Constraint rows: [du (n_c) | u (n_c) | eps (1) | out_lo (4 n_p) | out_hi (4 n_p)],
+        # output rows in (step, state) order.
+        n_out = _N_X * n_p
+        self._row_u = n_c
+        self._row_eps = 2 * n_c
+        self._row_lo = 2 * n_c + 1
+        self._row_hi = self._row_lo + n_out
+        self._m = self._row_hi + n_out
+        self._n = n_c + 1
+
+        # Every constraint-matrix entry is read from ``self._a_src_values``:
+        # [S.ravel() (4 (n_p + 1)) | 1.0 | -1.0]; ``src`` maps entries to it.
+        n_s = _N_X * (n_p + 1)
+        one, minus_one = n_s, n_s + 1
+        self._a_src_values = np.zeros(n_s + 2)
+        self._a_src_values[one] = 1.0
+        self._a_src_values[minus_one] = -1.0
+        src = np.full((self._m, self._n), -1, dtype=np.int64)
+        src[:n_c, :n_c][np.eye(n_c, dtype=bool)] = one  # (30c)
+        src[self._row_u : self._row_u + n_c, :n_c][np.tril(np.ones((n_c, n_c), bool))] = one
+        src[self._row_eps, n_c] = one
+        # The slack softens the lateral-position rows only: Y + eps >= lo, Y - eps <= hi.
+        src[self._row_lo + _IY : self._row_hi : _N_X, n_c] = one
+        src[self._row_hi + _IY :: _N_X, n_c] = minus_one
+        # Structural pattern of Theta: every causal entry, explicit zeros kept.
+        s_index = self._toeplitz_idx[:, None, :] * _N_X + np.arange(_N_X)[None, :, None]
+        s_index = np.where(causal[:, None, :], s_index, -1).reshape(n_out, n_c)
+        src[self._row_lo : self._row_hi, :n_c] = s_index
+        src[self._row_hi :, :n_c] = s_index
+        mask = src >= 0
+        a_rows, a_cols, a_indptr = self._csc_pattern(mask)
+        self._a_rows, self._a_cols = a_rows, a_cols
+        self._a_src = src[a_rows, a_cols]
+
+        # P: upper triangle of the du block, plus the eps diagonal (explicit even if 0).
+        p_mask = np.zeros((self._n, self._n), dtype=bool)
+        p_mask[:n_c, :n_c] = np.triu(np.ones((n_c, n_c), dtype=bool))
+        p_mask[n_c, n_c] = True
+        self._p_rows, self._p_cols, p_indptr = self._csc_pattern(p_mask)
+        self._p_dense = np.zeros((self._n, self._n))
+        self._p_dense[n_c, n_c] = 2.0 * p.slack_quad_weight
+        self._r_diag = 2.0 * p.r_du * np.eye(n_c)
+        self._q = np.zeros(self._n)
+        self._q[n_c] = p.slack_weight
+        self._l = np.full(self._m, -np.inf)
+        self._u = np.full(self._m, np.inf)
+        self._l[self._row_eps] = 0.0
+        self._l[:n_c] = -p.du_max_rad  # (30c)
+        self._u[:n_c] = p.du_max_rad
+        self._u_lo_rows = slice(self._row_u, self._row_u + n_c)
+        self._lo_rows = slice(self._row_lo, self._row_hi)
+        self._hi_rows = slice(self._row_hi, self._m)
+
+        # Set up once with the data of a representative step (the paper's 108 km/h,
+        # at rest on the lane centre) so that OSQP's scaling fits the problem.
+        v_setup = 30.0
+        mid = 0.5 * (bounds.y_lower_m + bounds.y_upper_m)
+        self._assemble(
+            np.array((mid, 0.0, 0.0, 0.0)), 0.0, v_setup, np.full(n_p, mid), np.zeros(n_p), False
+        )
+        p_csc = sp.csc_matrix(
+            (self._p_dense[self._p_rows, self._p_cols], self._p_rows, p_indptr),
+            shape=(self._n, self._n),
+        )
+        a_csc = sp.csc_matrix(
+            (self._a_src_values[self._a_src], a_rows, a_indptr), shape=(self._m, self._n)
+        )
+        self._solver = osqp.OSQP()
+        self._solver.setup(
+            P=p_csc,
+            q=self._q.copy(),
+            A=a_csc,
+            l=self._l.copy(),
+            u=self._u.copy(),
+            warm_starting=True,
+            polishing=p.osqp_polishing,
+            max_iter=p.osqp_max_iter,
+            eps_abs=p.osqp_eps_abs,
+            eps_rel=p.osqp_eps_rel,
+            check_termination=p.osqp_check_termination,
+            verbose=False,
+        )
+
+    @staticmethod
+    def _csc_pattern(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Row and column indices of ``mask``'s entries in CSC order, and ``indptr``."""
+        cols, rows = np.nonzero(mask.T)  # column-major: sorted by column, then row
+        indptr = np.concatenate(([0], np.cumsum(mask.sum(axis=0)))).astype(np.int64)
+        return rows, cols, indptr
+
+    @property
+    def beta_max_rad(self) -> float:
+        """Sideslip bound in use."""
+        return self._beta_max_rad
+
+    def yaw_rate_max_radps(self, speed_mps: float) -> float:
+        """Yaw-rate bound ``a_max / V`` at ``speed_mps`` (guarded below ``v_guard_mps``)."""
+        return self._lat_accel_max_mps2 / max(speed_mps, self.params.v_guard_mps)
+
+    def predict(
+        self, x0: np.ndarray, u_prev_rad: float, speed_mps: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Free response ``f`` (n_p, 4) under the held input and step responses ``S``.
+
+        ``S`` has shape (n_p + 1, 4) with ``S[0] = 0`` and
+        ``S[m] = sum_{l<m} A^l B``; ``f[k-1] = A^k x0 + S[k] u_prev``
+        (Eq. 30a with ``u`` held).
+
+        Both are the powers of the augmented matrix ``[[A, B], [0, 1]]``
+        applied to ``[x0; u_prev]`` and ``[0; 1]``, computed by doubling
+        (``ceil(log2 n_p)`` batched products instead of ``n_p`` steps).
+        """
+        a, b, _ = discrete_lateral_model(
+            self.vehicle,
+            speed_mps,
+            self.params.t_s,
+            mu=self.mu,
+            forward_euler_max_decay=self.params.forward_euler_max_decay,
+        )
+        n_p = self.params.n_p
+        abar = np.zeros((_N_X + 1, _N_X + 1))
+        abar[:_N_X, :_N_X] = a
+        abar[:_N_X, _N_X] = b
+        abar[_N_X, _N_X] = 1.0
+        xi0 = np.zeros((_N_X + 1, 2))
+        xi0[:_N_X, 0] = x0
+        xi0[_N_X, 0] = u_prev_rad
+        xi0[_N_X, 1] = 1.0
+        traj = (abar @ xi0)[None]  # step 1
+        power = abar  # abar ** len(traj)
+        while traj.shape[0] < n_p:
+            traj = np.concatenate((traj, power @ traj))
+            power = power @ power
+        steps = np.zeros((n_p + 1, _N_X))
+        steps[1:] = traj[:n_p, :_N_X, 1]
+        return traj[:n_p, :_N_X, 0], steps
+
+    def _hold(
+        self, status: str, u_prev_rad: float, iterations: int, t0: float, y_pred: np.ndarray
+    ) -> MPCResult:
+        return MPCResult(
+            status=status,
+            ok=False,
+            steer_rad=float(u_prev_rad),
+            delta_u_rad=0.0,
+            slack=0.0,
+            iterations=iterations,
+            solve_time_s=time.perf_counter() - t0,
+            y_pred_m=y_pred,
+        )
+
+    def solve(
+        self,
+        *,
+        y_m: float,
+        beta_rad: float,
+        psi_rad: float,
+        yaw_rate_radps: float,
+        speed_mps: float,
+        u_prev_rad: float,
+        y_ref_m: np.ndarray,
+        psi_ref_rad: np.ndarray,
+        emergency: bool,
+    ) -> MPCResult:
+        """One MPC step: rebuild the model at ``speed_mps``, update and solve the QP.
+
+        Parameters
+        ----------
+        y_m, beta_rad, psi_rad, yaw_rate_radps
+            Current state: CG lateral position, sideslip, heading, yaw rate.
+        speed_mps
+            Current speed ``V`` used in ``A`` and ``B``.
+        u_prev_rad
+            Front steering angle applied in the last period.
+        y_ref_m, psi_ref_rad
+            Reference lateral position and heading at prediction steps
+            ``1..n_p`` (length ``n_p`` each).
+        emergency
+            Use ``y_esl_m`` instead of ``y_lower_m`` as the lower bound (30f).
+
+        Returns
+        -------
+        MPCResult
+            ``steer_rad = u_prev + delta_u_0`` when ``ok``; the held
+            ``u_prev_rad`` otherwise.
+
+        Raises
+        ------
+        ValueError
+            If a reference does not have length ``n_p``.
+        """
+        t0 = time.perf_counter()
+        p = self.params
+        n_p, n_c = p.n_p, p.n_c
+        y_ref = np.asarray(y_ref_m, dtype=float)
+        psi_ref = np.asarray(psi_ref_rad, dtype=float)
+        if y_ref.shape != (n_p,):
+            raise ValueError(f"y_ref_m: must have shape ({n_p},), got {y_ref.shape}")
+        if psi_ref.shape != (n_p,):
+            raise ValueError(f"psi_ref_rad: must have shape ({n_p},), got {psi_ref.shape}")
+        scalars = (y_m, beta_rad, psi_rad, yaw_rate_radps, speed_mps, u_prev_rad)
+        if not (
+            all(math.isfinite(s) for s in scalars)
+            and np.isfinite(y_ref).all()
+            and np.isfinite(psi_ref).all()
+        ):
+            u_hold = u_prev_rad if math.isfinite(u_prev_rad) else 0.0
+            return self._hold(STATUS_INVALID_INPUT, u_hold, 0, t0, np.full(n_p, np.nan))
+
+        x0 = np.array((y_m, beta_rad, psi_rad, yaw_rate_radps), dtype=float)
+        if speed_mps < p.v_guard_mps:
+            # No model below the guard: the held-steer prediction is Y moving at V (beta + psi).
+            steps = np.arange(1, n_p + 1) * p.t_s
+            y_hold = y_m + max(speed_mps, 0.0) * (beta_rad + psi_rad) * steps
+            return self._hold(STATUS_LOW_SPEED, u_prev_rad, 0, t0, y_hold)
+
+        u_prev = min(max(u_prev_rad, -p.u_max_rad), p.u_max_rad)
+        free, theta_y = self._assemble(x0, u_prev, speed_mps, y_ref, psi_ref, emergency)
+        self._solver.update(
+            q=self._q,
+            l=self._l,
+            u=self._u,
+            Px=self._p_dense[self._p_rows, self._p_cols],
+            Ax=self._a_src_values[self._a_src],
+        )
+        res = self._solver.solve(raise_error=False)
+        info = res.info
+        if info.status_val not in _OK_STATUSES:
+            return self._hold(str(info.status), u_prev_rad, int(info.iter), t0, free[:, _IY])
+
+        z = np.asarray(res.x, dtype=float)
+        du = z[:n_c]
+        return MPCResult(
+            status=str(info.status),
+            ok=True,
+            steer_rad=float(u_prev + du[0]),
+            delta_u_rad=float(du[0]),
+            slack=float(max(z[n_c], 0.0)),
+            iterations=int(info.iter),
+            solve_time_s=time.perf_counter() - t0,
+            y_pred_m=free[:, _IY] + theta_y @ du,
+        )
+
+    def _assemble(
+        self,
+        x0: np.ndarray,
+        u_prev: float,
+        speed_mps: float,
+        y_ref: np.ndarray,
+        psi_ref: np.ndarray,
+        emergency: bool,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Fill the QP data (P, q, l, u and the constraint values) for one step.
+
+        Returns the free response (n_p, 4) and ``Theta`` of ``Y`` (n_p, n_c).
+        """
+        p = self.params
+        n_c = p.n_c
+        free, steps = self.predict(x0, u_prev, speed_mps)
+        # Weighted tracked rows of Theta, (2 n_p, n_c) in (step, channel) order.
+        s_w = steps[:, self._tracked] * self._sqrt_w
+        theta_w = s_w.ravel().take(self._theta_w_idx)
+        err = free[:, self._tracked]
+        err[:, 0] -= y_ref
+        err[:, 1] -= psi_ref
+        err_w = (err * self._sqrt_w).ravel()
+        # Eq. (26): P = 2 (Theta^T W Theta + R), q = 2 Theta^T W (f - ref), q_eps = lambda.
+        self._p_dense[:n_c, :n_c] = 2.0 * (theta_w.T @ theta_w) + self._r_diag
+        self._q[:n_c] = 2.0 * (theta_w.T @ err_w)
+
+        # Constraint values: Theta entries come straight from the step responses.
+        steps_flat = steps.ravel()
+        self._a_src_values[: steps_flat.size] = steps_flat
+        free_flat = free.ravel()
+        lo, hi = self._lo_tpl, self._hi_tpl
+        r_max = self.yaw_rate_max_radps(speed_mps)
+        lo[_IY::_N_X] = self.bounds.y_esl_m if emergency else self.bounds.y_lower_m
+        lo[_IR::_N_X] = -r_max
+        hi[_IR::_N_X] = r_max
+        u_rows = self._u_lo_rows
+        self._l[u_rows] = -p.u_max_rad - u_prev  # (30d), (30e)
+        self._u[u_rows] = p.u_max_rad - u_prev
+        # (30f): Y softened by eps; beta, psi and the yaw rate hard, each bound widened to
+        # the free response where that already lies beyond it (Delta u = 0 stays feasible).
+        lo_rel = np.minimum(lo, free_flat, out=self._lo_work)
+        hi_rel = np.maximum(hi, free_flat, out=self._hi_work)
+        lo_rel[_IY::_N_X] = lo[_IY::_N_X]
+        hi_rel[_IY::_N_X] = hi[_IY::_N_X]
+        np.subtract(lo_rel, free_flat, out=self._l[self._lo_rows])
+        np.subtract(hi_rel, free_flat, out=self._u[self._hi_rows])
+        theta_y = steps_flat.take(self._theta_y_idx)
+        return free, theta_y
