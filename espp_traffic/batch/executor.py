@@ -1,0 +1,500 @@
+"""Run a batch: a supervised local process pool, or a Dask distributed cluster.
+
+Local (the default)
+    ``workers`` processes (default: the usable cores) started with the
+    ``spawn`` method, each running one run at a time (libsumo holds one
+    simulation per process). The parent never imports the runner or libsumo.
+    A small supervisor hands each idle worker the next run over a pipe and
+    waits on every pipe and process sentinel at once, so a worker that dies
+    (segfault, ``os._exit``, OOM kill) is noticed at once: its run is recorded
+    as ``status = error`` with the reason (exit code or signal) and a fresh
+    worker takes its place; the batch goes on. A run that passes the spec's
+    wall-clock ``time_limit_s`` is stopped the same way (its worker is killed
+    and replaced).
+
+Dask (``scheduler="tcp://host:port"``)
+    The same runs go to a ``distributed.Client`` as tasks calling the same
+    :func:`execute_run`; results are written as they complete. A process-wide
+    lock keeps one run per worker process even with several worker threads.
+    Dask reschedules tasks of a worker that died and, after its
+    ``allowed-failures``, raises ``KilledWorker``: that run becomes an error
+    row. The time limit is applied when the run returns (a run that took
+    longer is recorded as an error), since Dask cannot stop a running task.
+
+Both paths poll ``should_stop()`` before submitting each run (when it returns
+true nothing more is submitted and the runs in flight finish and are kept) and
+call ``progress(Progress)`` after each finished run. Rows are appended to
+``runs.csv`` in completion order, so which run finishes first never changes a
+row, only its position.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import importlib
+import multiprocessing
+import multiprocessing.connection
+import os
+import signal
+import threading
+import time
+import uuid
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from espp_traffic.batch.spec import BatchSpec, TracePolicy, load_spec
+from espp_traffic.schema import RunResult, RunSpec, scenario_columns
+
+#: the run function used when ``run_fn`` is not given (imported in the workers only)
+DEFAULT_RUN_FN = "espp_traffic.runner:run_one"
+#: seconds a run may overrun the limit before the supervisor kills its worker
+_KILL_GRACE_S = 2.0
+#: what a worker sends when it begins a run (the time limit counts from then)
+_STARTED = "started"
+
+RunFn = Callable[..., Any]
+RunFnRef = RunFn | str
+
+
+@dataclass(frozen=True, slots=True)
+class Progress:
+    """Where a batch stands, reported after each finished run.
+
+    ``done`` counts every run of the batch that has a row (including the
+    ``skipped`` ones found from an earlier session); ``failed`` this session's
+    rows with ``status = error``; ``rate_per_min`` and ``eta_s`` use this
+    session's runs only.
+    """
+
+    done: int
+    failed: int
+    total: int
+    skipped: int
+    rate_per_min: float
+    eta_s: float | None
+
+
+@dataclass(frozen=True, slots=True)
+class BatchOutcome:
+    """What :func:`run_batch` did: ``done`` runs this session (``failed`` of them
+    with ``status = error``), ``skipped`` already present, ``total`` in the spec;
+    ``stopped`` when ``should_stop`` ended it early."""
+
+    done: int
+    failed: int
+    skipped: int
+    total: int
+    out_dir: Path
+    stopped: bool = False
+
+
+@dataclass(slots=True)
+class RunRecord:
+    """One finished run: its ``runs.csv`` row (with ``scenario_index``) and kept trace."""
+
+    row: dict[str, Any]
+    trace: Any = None  # pandas.DataFrame | None
+
+
+# --------------------------------------------------------------------------- one run
+
+
+@functools.lru_cache(maxsize=8)
+def _import_ref(ref: str) -> RunFn:
+    module, _, attr = ref.partition(":")
+    if not module or not attr:
+        raise ValueError(f"run_fn: {ref!r} is not of the form 'module:function'")
+    obj: Any = importlib.import_module(module)
+    for part in attr.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def resolve_run_fn(ref: RunFnRef | None) -> RunFn:
+    """The callable behind ``ref`` (a callable, ``"module:function"`` or ``None``)."""
+    if ref is None:
+        ref = DEFAULT_RUN_FN
+    return _import_ref(ref) if isinstance(ref, str) else ref
+
+
+def error_row(spec: RunSpec, message: str, wall_s: float | None = None) -> dict[str, Any]:
+    """A ``status = error`` result row for ``spec`` (identity and scenario filled)."""
+    result = RunResult(
+        **scenario_columns(spec),
+        status="error",
+        error=message,
+        end_reason="error",
+        wall_s=wall_s,
+    )
+    return result.model_dump()
+
+
+def is_failure(row: dict[str, Any]) -> bool:
+    """A run whose trace ``traces: failures`` keeps: error, collision, or no safe stop."""
+    return row.get("status") != "ok" or bool(row.get("collision")) or not row.get("safe_stop")
+
+
+_RUN_LOCK = threading.Lock()
+
+
+def execute_run(
+    spec: RunSpec,
+    scenario_index: int,
+    traces: TracePolicy,
+    run_fn: RunFnRef | None,
+    time_limit_s: float | None,
+) -> RunRecord:
+    """Run one spec and build its row; never raises for a failing run.
+
+    ``run_fn(spec, trace=...)`` returns an object with ``result`` (a
+    ``RunResult``) and ``trace`` (a DataFrame or ``None``), like
+    ``espp_traffic.runner.run_one``. An exception becomes an error row; so does
+    a run slower than ``time_limit_s`` wall-clock seconds. The trace is asked
+    for unless ``traces == "none"`` and returned only when the policy keeps it.
+    """
+    with _RUN_LOCK:  # one simulation per process, even on a multi-threaded Dask worker
+        t0 = time.perf_counter()
+        trace = None
+        try:
+            fn = resolve_run_fn(run_fn)
+            out = fn(spec, trace=traces != "none")
+            result = out.result if hasattr(out, "result") else out
+            if not isinstance(result, RunResult):
+                result = RunResult.model_validate(result)
+            row = result.model_dump()
+            trace = getattr(out, "trace", None)
+        except Exception as exc:
+            row = error_row(spec, f"{type(exc).__name__}: {exc}")
+        wall = time.perf_counter() - t0
+    if row.get("wall_s") is None:
+        row["wall_s"] = wall
+    if time_limit_s is not None and wall > time_limit_s:
+        row = error_row(
+            spec, f"run exceeded the time limit of {time_limit_s:g} s (took {wall:.1f} s)", wall
+        )
+        trace = None
+    row["scenario_index"] = scenario_index
+    keep = traces == "all" or (traces == "failures" and is_failure(row))
+    return RunRecord(row=row, trace=trace if keep else None)
+
+
+# --------------------------------------------------------------------------- local pool
+
+
+def default_workers() -> int:
+    """The number of cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _worker_main(conn: multiprocessing.connection.Connection, run_fn: RunFnRef | None) -> None:
+    """A worker process: receive ``(index, spec, traces, limit)``, send a RunRecord."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the supervisor's to handle
+    with contextlib.suppress(Exception):  # a failure is reported per run by execute_run
+        resolve_run_fn(run_fn)  # import the runner once, before the first run
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):  # the supervisor is gone
+            return
+        if msg is None:
+            return
+        index, spec, traces, limit = msg
+        try:
+            conn.send(_STARTED)
+            record = execute_run(spec, index, traces, run_fn, limit)
+            conn.send(record)
+        except (BrokenPipeError, OSError):
+            return
+
+
+def _describe_exit(code: int | None) -> str:
+    if code is None:
+        return "the worker process stopped answering during this run"
+    if code < 0:
+        try:
+            name = signal.Signals(-code).name
+        except ValueError:
+            name = f"signal {-code}"
+        return f"the worker process was killed by {name} during this run"
+    return f"the worker process exited with code {code} during this run"
+
+
+class _Slot:
+    """One worker process of the local pool and the run it holds."""
+
+    def __init__(self, ctx: Any, run_fn: RunFnRef | None) -> None:
+        self._ctx = ctx
+        self._run_fn = run_fn
+        self.proc: Any = None
+        self.conn: Any = None
+        self.task: tuple[int, RunSpec] | None = None
+        self.started = 0.0
+        self.running = False  # the worker has begun the run (and its clock has started)
+
+    def _start(self) -> None:
+        parent, child = self._ctx.Pipe(duplex=True)
+        self.proc = self._ctx.Process(
+            target=_worker_main, args=(child, self._run_fn), daemon=True, name="espp-worker"
+        )
+        self.proc.start()
+        child.close()
+        self.conn = parent
+
+    def assign(self, task: tuple[int, RunSpec], traces: str, limit: float | None) -> None:
+        if self.proc is None:
+            self._start()
+        self.task = task
+        self.started = time.monotonic()
+        self.running = False
+        self.conn.send((task[0], task[1], traces, limit))
+
+    def discard(self) -> None:
+        """Kill the process (if any) and forget it; the next ``assign`` starts a new one."""
+        if self.proc is not None:
+            if self.proc.is_alive():
+                self.proc.kill()
+            self.proc.join(timeout=5)
+            self.conn.close()
+        self.proc = self.conn = None
+        self.task = None
+        self.running = False
+
+    def shutdown(self) -> None:
+        if self.proc is None:
+            return
+        with contextlib.suppress(BrokenPipeError, OSError):
+            self.conn.send(None)
+        self.proc.join(timeout=3)
+        self.discard()
+
+
+def _run_local(
+    todo: list[tuple[int, RunSpec]],
+    n_workers: int,
+    spec: BatchSpec,
+    run_fn: RunFnRef | None,
+    on_record: Callable[[RunRecord], None],
+    should_stop: Callable[[], bool] | None,
+) -> bool:
+    ctx = multiprocessing.get_context("spawn")
+    pending = deque(todo)
+    slots = [_Slot(ctx, run_fn) for _ in range(min(n_workers, len(pending)))]
+    limit = spec.time_limit_s
+    stopped = False
+    try:
+        while True:
+            for slot in slots:
+                if slot.task is None and pending and not stopped:
+                    if should_stop is not None and should_stop():
+                        stopped = True
+                        break
+                    slot.assign(pending.popleft(), spec.traces, limit)
+            busy = [s for s in slots if s.task is not None]
+            tasks = [s.task for s in busy]
+            if not busy:
+                return stopped
+            timeout = 1.0
+            running = [s for s in busy if s.running]
+            if limit is not None and running:
+                now = time.monotonic()
+                first = min(s.started + limit + _KILL_GRACE_S - now for s in running)
+                timeout = min(max(0.01, first), 1.0)
+            waitables = [s.conn for s in busy] + [s.proc.sentinel for s in busy]
+            multiprocessing.connection.wait(waitables, timeout=timeout)
+            for slot, task in zip(busy, tasks, strict=True):
+                record = _collect(slot, task, limit)
+                if record is not None:
+                    on_record(record)
+    finally:
+        for slot in slots:
+            slot.shutdown()
+
+
+def _collect(slot: _Slot, task: tuple[int, RunSpec], limit: float | None) -> RunRecord | None:
+    """The slot's finished run, an error record if its worker died or overran, else None."""
+    index, spec = task
+    reason = None
+    while reason is None and slot.conn.poll():
+        try:
+            msg = slot.conn.recv()
+        except (EOFError, OSError):
+            slot.proc.join(timeout=2)
+            reason = _describe_exit(slot.proc.exitcode)
+            break
+        if msg == _STARTED:
+            slot.started, slot.running = time.monotonic(), True
+            continue
+        slot.task, slot.running = None, False
+        return msg
+    if reason is None and not slot.proc.is_alive():
+        slot.proc.join(timeout=2)
+        reason = _describe_exit(slot.proc.exitcode)
+    overrun = slot.running and limit is not None
+    if reason is None and overrun and time.monotonic() - slot.started > limit + _KILL_GRACE_S:
+        reason = f"run exceeded the time limit of {limit:g} s; its worker process was stopped"
+    if reason is None:
+        return None
+    wall = time.monotonic() - slot.started
+    slot.discard()
+    row = error_row(spec, reason, wall)
+    row["scenario_index"] = index
+    return RunRecord(row=row)
+
+
+# --------------------------------------------------------------------------- Dask
+
+
+def _run_dask(
+    todo: list[tuple[int, RunSpec]],
+    address: str,
+    spec: BatchSpec,
+    run_fn: RunFnRef | None,
+    on_record: Callable[[RunRecord], None],
+    should_stop: Callable[[], bool] | None,
+) -> bool:
+    from distributed import Client, as_completed
+
+    pending = deque(todo)
+    stopped = False
+    with Client(address, set_as_default=False) as client:
+        window = 2 * max(1, sum(client.nthreads().values()))
+        owners: dict[str, tuple[int, RunSpec]] = {}
+
+        def submit() -> Any:
+            index, rs = pending.popleft()
+            fut = client.submit(
+                execute_run,
+                rs,
+                index,
+                spec.traces,
+                run_fn,
+                spec.time_limit_s,
+                key=f"espp-run-{rs.run_id}-{uuid.uuid4().hex[:12]}",
+                pure=False,
+            )
+            owners[fut.key] = (index, rs)
+            return fut
+
+        first = []
+        while pending and len(first) < window:
+            if should_stop is not None and should_stop():
+                stopped = True
+                break
+            first.append(submit())
+        queue = as_completed(first)
+        for fut in queue:
+            index, rs = owners.pop(fut.key)
+            try:
+                record = fut.result()
+            except Exception as exc:
+                row = error_row(rs, f"the Dask task failed: {type(exc).__name__}: {exc}")
+                row["scenario_index"] = index
+                record = RunRecord(row=row)
+            fut.release()
+            on_record(record)
+            if pending and not stopped:
+                if should_stop is not None and should_stop():
+                    stopped = True
+                else:
+                    queue.add(submit())
+    return stopped
+
+
+# --------------------------------------------------------------------------- the batch
+
+
+def run_batch(
+    spec: BatchSpec | str | Path,
+    out_dir: str | Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: Callable[[Progress], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+    run_fn: RunFnRef | None = None,
+) -> BatchOutcome:
+    """Run every run of ``spec`` not yet in ``out_dir/runs.csv``.
+
+    Parameters
+    ----------
+    spec
+        A :class:`BatchSpec`, or a spec file / preset name for :func:`load_spec`.
+    out_dir
+        The results folder (created; resumed when it holds this spec's runs).
+    workers
+        Local worker processes (default: the usable cores); ignored with
+        ``scheduler``.
+    scheduler
+        A Dask scheduler address (``tcp://host:port``): run on that cluster.
+    progress
+        Called with a :class:`Progress` after each finished run.
+    should_stop
+        Polled before each run is submitted; once true, nothing more is
+        submitted and the runs in flight finish.
+    run_fn
+        ``run_fn(spec, *, trace) -> RunOutput`` (or ``"module:function"``);
+        default ``espp_traffic.runner.run_one``. It must be importable by the
+        worker processes (a module-level function).
+
+    Returns
+    -------
+    BatchOutcome
+    """
+    from espp_traffic.batch.sampling import expand
+    from espp_traffic.batch.sink import RunsWriter, open_results_dir, write_trace
+
+    if not isinstance(spec, BatchSpec):
+        spec = load_spec(spec)
+    if workers is not None and workers < 1:
+        raise ValueError(f"workers: must be at least 1, got {workers}")
+    out = Path(out_dir)
+    runs = expand(spec)
+    existing = open_results_dir(out, spec, len(runs))
+    todo = [(i, rs) for i, rs in runs if rs.run_id not in existing]
+    skipped = len(runs) - len(todo)
+    if run_fn is None:
+        run_fn = DEFAULT_RUN_FN  # read at call time; the workers import it themselves
+    done = failed = 0
+    t0 = time.monotonic()
+
+    with RunsWriter(out) as writer:
+
+        def on_record(record: RunRecord) -> None:
+            nonlocal done, failed
+            if record.trace is not None:
+                write_trace(out, record.row["run_id"], record.trace)
+            writer.append(record.row)
+            done += 1
+            failed += record.row.get("status") != "ok"
+            if progress is not None:
+                minutes = max(time.monotonic() - t0, 1e-9) / 60.0
+                rate = done / minutes
+                remaining = len(todo) - done
+                progress(
+                    Progress(
+                        done=skipped + done,
+                        failed=failed,
+                        total=len(runs),
+                        skipped=skipped,
+                        rate_per_min=rate,
+                        eta_s=60.0 * remaining / rate if rate > 0 else None,
+                    )
+                )
+
+        stopped = False
+        if todo:
+            if scheduler:
+                stopped = _run_dask(todo, scheduler, spec, run_fn, on_record, should_stop)
+            else:
+                n = workers if workers is not None else default_workers()
+                stopped = _run_local(todo, n, spec, run_fn, on_record, should_stop)
+    return BatchOutcome(
+        done=done, failed=failed, skipped=skipped, total=len(runs), out_dir=out, stopped=stopped
+    )

@@ -1,0 +1,454 @@
+"""The batch spec: which planners, which scenarios, how many, how to run them.
+
+One pydantic schema (``extra="forbid"`` everywhere) serves the CLI, the REST
+service and the dashboards. A spec names the planners, a master seed, a
+sampling method and, for every :class:`~espp_traffic.schema.ScenarioParams`
+field it wants to set, either
+
+* a fixed value: ``ego_speed_mps: 30``;
+* a list of values: ``ego_speed_mps: [20, 25, 30, 35]`` (the grid's axes; in
+  ``random``/``lhs`` sampling a list is drawn from as ``{dist: choice}``);
+* a distribution: ``{dist: uniform, low, high}``,
+  ``{dist: normal, mean, sd, low, high}`` (truncated to ``[low, high]``) or
+  ``{dist: choice, values: [...]}``.
+
+``planner_params`` takes the same three forms for any (numeric) planner
+parameter; the sampled values reach the planner through
+``ScenarioParams.planner_params``.
+
+Every value a spec can produce is checked against the ``ScenarioParams``
+bounds before anything runs: a listed or fixed value outside the allowed
+range, or a distribution whose support leaves it, is a ``ValueError`` (a
+pydantic ``ValidationError``) that names the field and the range. A grid
+cannot sample a distribution; that is an error that says so.
+
+Choices made where nothing else fixes them
+------------------------------------------
+* ``time_limit_s`` of the batch spec is a *wall-clock* limit per run (a run
+  that takes longer is stopped and recorded as ``status = error``); the
+  simulated duration of a run is the scenario field ``time_limit_s``.
+* A truncated normal's ``low``/``high`` default to the field's allowed range;
+  its ``mean`` must lie inside ``[low, high]`` so the truncated interval
+  always carries probability mass.
+* ``traces`` defaults to ``failures`` (collision, no safe stop, or error).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import annotated_types
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from espp_traffic.schema import ScenarioParams
+
+Scalar = float | int | str | bool | None
+TracePolicy = Literal["none", "all", "failures"]
+
+#: folder holding the named presets (``paper``, ``traffic-study``)
+PRESETS_DIR = Path(__file__).resolve().parents[2] / "examples"
+
+_CATEGORIES: dict[str, tuple[str, ...]] = {
+    "backend": ("harness", "sumo"),
+    "cutin": ("scripted", "sumo"),
+}
+
+
+def _vehicle_classes() -> tuple[str, ...]:
+    from espp_traffic.vehicle.params import VEHICLE_CLASSES
+
+    return tuple(VEHICLE_CLASSES)
+
+
+# --------------------------------------------------------------------------- domains
+
+
+@dataclass(frozen=True, slots=True)
+class FieldDomain:
+    """What values one scenario parameter accepts.
+
+    ``kind`` is ``"number"`` (bounded by ``low``/``high``, open where
+    ``low_open``/``high_open``), ``"category"`` (one of ``choices``) or
+    ``"text"`` (any non-empty string). ``nullable`` allows ``None``.
+    """
+
+    name: str
+    kind: Literal["number", "category", "text"]
+    low: float = -math.inf
+    high: float = math.inf
+    low_open: bool = False
+    high_open: bool = False
+    choices: tuple[str, ...] = ()
+    nullable: bool = False
+
+    def describe(self) -> str:
+        """The allowed range as text, e.g. ``[1.0, 45.0]`` or ``one of sedan, suv``."""
+        if self.kind == "number":
+            text = (
+                f"{'(' if self.low_open else '['}{self.low:g}, "
+                f"{self.high:g}{')' if self.high_open else ']'}"
+            )
+        elif self.kind == "category":
+            text = "one of " + ", ".join(self.choices)
+        else:
+            text = "a non-empty string"
+        return text + (" or null" if self.nullable else "")
+
+    def contains(self, value: object) -> bool:
+        if value is None:
+            return self.nullable
+        if self.kind == "number":
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                return False
+            v = float(value)
+            if not math.isfinite(v):
+                return False
+            above = v > self.low if self.low_open else v >= self.low
+            below = v < self.high if self.high_open else v <= self.high
+            return above and below
+        if not isinstance(value, str):
+            return False
+        return value in self.choices if self.kind == "category" else bool(value)
+
+    def check(self, value: object, where: str) -> None:
+        if self.contains(value):
+            return
+        if self.kind == "number" and not (value is None or isinstance(value, str | bool)):
+            raise ValueError(f"{where}: {value!r} is outside the allowed range {self.describe()}")
+        raise ValueError(f"{where}: {value!r} is not allowed; allowed: {self.describe()}")
+
+    def check_interval(self, low: float, high: float, where: str) -> None:
+        """Reject a continuous support ``[low, high]`` that leaves the domain."""
+        if self.kind != "number":
+            raise ValueError(
+                f"{where}: a continuous distribution needs a numeric parameter; "
+                f"{self.name} takes {self.describe()} (use a list or {{dist: choice}})"
+            )
+        if not (math.isfinite(low) and math.isfinite(high)):
+            raise ValueError(f"{where}: low and high must be finite numbers")
+        if not low < high:
+            raise ValueError(f"{where}: low ({low:g}) must be below high ({high:g})")
+        for bound in (low, high):
+            if not self.contains(bound):
+                raise ValueError(
+                    f"{where}: the distribution's bounds [{low:g}, {high:g}] leave the "
+                    f"allowed range {self.describe()}"
+                )
+
+
+def _scenario_domains() -> dict[str, FieldDomain]:
+    domains: dict[str, FieldDomain] = {}
+    for name, info in ScenarioParams.model_fields.items():
+        if name == "planner_params":
+            continue
+        if name in _CATEGORIES:
+            domains[name] = FieldDomain(name, "category", choices=_CATEGORIES[name])
+        elif name in ("vehicle", "cutter_vehicle"):
+            domains[name] = FieldDomain(name, "category", choices=_vehicle_classes())
+        elif info.annotation is str:
+            domains[name] = FieldDomain(name, "text")
+        else:
+            low, high, low_open, high_open = -math.inf, math.inf, False, False
+            for m in info.metadata:
+                if isinstance(m, annotated_types.Ge):
+                    low = float(m.ge)
+                elif isinstance(m, annotated_types.Gt):
+                    low, low_open = float(m.gt), True
+                elif isinstance(m, annotated_types.Le):
+                    high = float(m.le)
+                elif isinstance(m, annotated_types.Lt):
+                    high, high_open = float(m.lt), True
+            nullable = info.default is None
+            domains[name] = FieldDomain(
+                name, "number", low, high, low_open, high_open, (), nullable
+            )
+    return domains
+
+
+SCENARIO_DOMAINS: dict[str, FieldDomain] = _scenario_domains()
+_PLANNER_PARAM_DOMAIN = FieldDomain("planner parameter", "number")
+
+
+# --------------------------------------------------------------------------- values
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Uniform(_Strict):
+    """Continuous uniform on ``[low, high]``."""
+
+    dist: Literal["uniform"]
+    low: float
+    high: float
+
+
+class Normal(_Strict):
+    """Normal ``N(mean, sd^2)`` truncated to ``[low, high]`` (default: the allowed range)."""
+
+    dist: Literal["normal"]
+    mean: float
+    sd: float = Field(gt=0.0)
+    low: float | None = None
+    high: float | None = None
+
+
+class Choice(_Strict):
+    """Uniform choice among ``values``."""
+
+    dist: Literal["choice"]
+    values: list[Scalar] = Field(min_length=1)
+
+
+Distribution = Uniform | Normal | Choice
+Entry = Scalar | list[Scalar] | Distribution
+
+_DIST_MODELS: dict[str, type[BaseModel]] = {"uniform": Uniform, "normal": Normal, "choice": Choice}
+
+
+def _parse_entry(raw: object, where: str) -> Entry:
+    if isinstance(raw, Uniform | Normal | Choice):
+        return raw
+    if isinstance(raw, dict):
+        kind = raw.get("dist")
+        if kind not in _DIST_MODELS:
+            raise ValueError(
+                f"{where}: a distribution needs 'dist' set to one of uniform, normal, choice; "
+                f"got {kind!r}"
+            )
+        try:
+            return _DIST_MODELS[kind].model_validate(raw)  # type: ignore[return-value]
+        except ValueError as exc:
+            raise ValueError(f"{where}: invalid {kind} distribution: {exc}") from None
+    if isinstance(raw, list | tuple):
+        if not raw:
+            raise ValueError(f"{where}: an empty list has no value to run")
+        for v in raw:
+            if isinstance(v, dict | list | tuple):
+                raise ValueError(f"{where}: list items must be plain values, got {v!r}")
+        return list(raw)
+    if raw is None or isinstance(raw, bool | int | float | str):
+        return raw
+    raise ValueError(f"{where}: expected a value, a list or a distribution, got {raw!r}")
+
+
+def _check_entry(entry: Entry, domain: FieldDomain, where: str) -> None:
+    if isinstance(entry, Uniform):
+        domain.check_interval(entry.low, entry.high, where)
+    elif isinstance(entry, Normal):
+        low = entry.low if entry.low is not None else domain.low
+        high = entry.high if entry.high is not None else domain.high
+        domain.check_interval(low, high, where)
+        if not low <= entry.mean <= high:
+            raise ValueError(
+                f"{where}: mean {entry.mean:g} must lie inside the truncation [{low:g}, {high:g}]"
+            )
+    elif isinstance(entry, Choice):
+        for v in entry.values:
+            domain.check(v, where)
+    elif isinstance(entry, list):
+        for v in entry:
+            domain.check(v, where)
+    else:
+        domain.check(entry, where)
+
+
+def is_distribution(entry: Entry) -> bool:
+    return isinstance(entry, Uniform | Normal | Choice)
+
+
+def truncation(entry: Normal, domain: FieldDomain) -> tuple[float, float]:
+    """The ``[low, high]`` a truncated normal is drawn from."""
+    low = entry.low if entry.low is not None else domain.low
+    high = entry.high if entry.high is not None else domain.high
+    return float(low), float(high)
+
+
+# --------------------------------------------------------------------------- the spec
+
+
+class Sampling(_Strict):
+    """``grid``: full product of the lists; ``random``/``lhs``: ``n`` sampled scenarios."""
+
+    method: Literal["grid", "random", "lhs"] = "grid"
+    n: int | None = Field(None, ge=1, le=1_000_000)
+
+    @model_validator(mode="after")
+    def _n_matches_method(self) -> Sampling:
+        if self.method == "grid" and self.n is not None:
+            raise ValueError("sampling.n: only random and lhs take n; a grid's size is its lists")
+        if self.method != "grid" and self.n is None:
+            raise ValueError(
+                f"sampling.n: method {self.method} needs n, an integer in [1, 1000000]"
+            )
+        return self
+
+
+class BatchSpec(_Strict):
+    """A batch: planners x sampled scenarios, with a master seed."""
+
+    name: str = Field(min_length=1, max_length=100)
+    planners: list[str] = Field(min_length=1)
+    seed: int = Field(0, ge=0, le=2**63 - 1, description="master seed")
+    sampling: Sampling = Field(default_factory=Sampling)
+    scenario: dict[str, Entry] = Field(default_factory=dict)
+    planner_params: dict[str, Entry] = Field(default_factory=dict)
+    traces: TracePolicy = "failures"
+    time_limit_s: float | None = Field(
+        600.0, gt=0.0, le=86_400.0, description="wall-clock limit per run; null = none"
+    )
+
+    @field_validator("planners")
+    @classmethod
+    def _known_planners(cls, planners: list[str]) -> list[str]:
+        seen: set[str] = set()
+        known = _registered_planners()
+        for i, p in enumerate(planners):
+            where = f"planners[{i}]"
+            if p in seen:
+                raise ValueError(f"{where}: {p!r} is listed twice")
+            seen.add(p)
+            if not p or len(p) > 57 or not all(c.isalnum() or c in "_.-" for c in p):
+                raise ValueError(
+                    f"{where}: {p!r} must be 1-57 characters of letters, digits, '_', '.', '-'"
+                )
+            if known is not None and p not in known:
+                raise ValueError(f"{where}: unknown planner {p!r}; allowed: {', '.join(known)}")
+        return planners
+
+    @field_validator("scenario", mode="before")
+    @classmethod
+    def _parse_scenario(cls, raw: object) -> dict[str, Entry]:
+        if not isinstance(raw, dict):
+            raise ValueError("scenario: expected a mapping of ScenarioParams fields")
+        out: dict[str, Entry] = {}
+        for key, value in raw.items():
+            where = f"scenario.{key}"
+            if key == "planner_params":
+                raise ValueError(
+                    f"{where}: give planner parameters in the top-level planner_params"
+                )
+            if key not in SCENARIO_DOMAINS:
+                allowed = ", ".join(SCENARIO_DOMAINS)
+                raise ValueError(f"{where}: unknown scenario parameter; allowed: {allowed}")
+            entry = _parse_entry(value, where)
+            _check_entry(entry, SCENARIO_DOMAINS[key], where)
+            out[key] = entry
+        return out
+
+    @field_validator("planner_params", mode="before")
+    @classmethod
+    def _parse_planner_params(cls, raw: object) -> dict[str, Entry]:
+        if not isinstance(raw, dict):
+            raise ValueError("planner_params: expected a mapping of parameter names to values")
+        out: dict[str, Entry] = {}
+        for key, value in raw.items():
+            where = f"planner_params.{key}"
+            if not isinstance(key, str) or not key:
+                raise ValueError(f"{where}: parameter names must be non-empty strings")
+            entry = _parse_entry(value, where)
+            _check_entry(entry, _PLANNER_PARAM_DOMAIN, where)
+            out[key] = entry
+        return out
+
+    @model_validator(mode="after")
+    def _grid_has_no_distributions(self) -> BatchSpec:
+        if self.sampling.method == "grid":
+            for section, entries in (
+                ("scenario", self.scenario),
+                ("planner_params", self.planner_params),
+            ):
+                for key, entry in entries.items():
+                    if is_distribution(entry):
+                        raise ValueError(
+                            f"{section}.{key}: sampling.method grid cannot draw from a "
+                            f"distribution; give a list of values or use method random or lhs"
+                        )
+        return self
+
+
+def _registered_planners() -> list[str] | None:
+    """The planner registry's names, or ``None`` while no registry is importable."""
+    try:
+        from espp_traffic.planning import planner_names  # type: ignore[attr-defined]
+    except ImportError:
+        return None
+    return list(planner_names())
+
+
+# --------------------------------------------------------------------------- I/O
+
+
+def canonical_json(spec: BatchSpec) -> str:
+    """The spec as canonical JSON (sorted keys, no spaces): what ``spec_hash`` hashes."""
+    return json.dumps(spec.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+
+
+def spec_hash(spec: BatchSpec) -> str:
+    """sha256 (hex) of :func:`canonical_json`; equal for a YAML and a JSON of one spec."""
+    return hashlib.sha256(canonical_json(spec).encode()).hexdigest()
+
+
+def preset_names() -> list[str]:
+    """Names of the specs shipped in ``examples/``."""
+    return sorted(p.stem for p in PRESETS_DIR.glob("*.yaml"))
+
+
+def parse_spec(data: Any, source: str = "spec") -> BatchSpec:
+    """Validate a mapping (decoded JSON or YAML) as a :class:`BatchSpec`."""
+    if not isinstance(data, dict):
+        raise ValueError(f"{source}: a batch spec is a mapping, got {type(data).__name__}")
+    return BatchSpec.model_validate(data)
+
+
+def load_spec(source: str | Path) -> BatchSpec:
+    """Read a spec from a JSON or YAML file, or a preset by name (``paper``, ...)."""
+    import yaml
+
+    path = Path(source)
+    if not path.is_file():
+        preset = PRESETS_DIR / f"{source}.yaml"
+        if isinstance(source, str) and preset.is_file():
+            path = preset
+        else:
+            names = ", ".join(preset_names()) or "none"
+            raise ValueError(f"spec: {str(source)!r} is neither a file nor a preset ({names})")
+    text = path.read_text(encoding="utf-8")
+    try:
+        data = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
+    except (json.JSONDecodeError, yaml.YAMLError) as exc:
+        kind = "JSON" if path.suffix == ".json" else "YAML"
+        raise ValueError(f"spec: {path} is not valid {kind}: {exc}") from None
+    return parse_spec(data, str(path))
+
+
+def dump_spec(spec: BatchSpec, path: Path) -> None:
+    """Write ``spec`` as YAML (``.yaml``/``.yml``) or JSON (anything else)."""
+    import yaml
+
+    data = spec.model_dump(mode="json")
+    if path.suffix in (".yaml", ".yml"):
+        path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    else:
+        path.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+
+
+def swept_parameters(spec: BatchSpec) -> list[str]:
+    """Scenario parameters that take more than one value in the batch (field order)."""
+    out: list[str] = []
+    for name in SCENARIO_DOMAINS:
+        entry = spec.scenario.get(name)
+        if isinstance(entry, Uniform | Normal):
+            out.append(name)
+        elif isinstance(entry, Choice | list):
+            values: Sequence[Scalar] = entry.values if isinstance(entry, Choice) else entry
+            if len({json.dumps(v) for v in values}) > 1:
+                out.append(name)
+    return out
