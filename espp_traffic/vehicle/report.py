@@ -1,0 +1,343 @@
+"""Manoeuvre report: the plant against closed-form vehicle dynamics.
+
+Three manoeuvres, each compared with an answer derived independently of the
+plant's code:
+
+1. Straight-line ABS stop from 30 m/s. References: the friction limit
+   ``v^2 / (2 mu g)``; the ABS's mean fully developed deceleration (MFDD, as
+   defined in UN R13-H: ``(v_b^2 - v_e^2) / (2 (s_e - s_b))`` between
+   ``v_b = 0.8 v_0`` and ``v_e = 0.1 v_0``) against ``mu g``, i.e. the ABS
+   efficiency; and the stop distance predicted from that deceleration and the
+   brake build-up. Derivation used for the last: the brake torque rises
+   linearly at ``T_max / t_b``, so the deceleration rises linearly until it
+   reaches ``a`` after ``t_r = t_b m_eff a R / T_max``; integrating a linear
+   ramp then a constant deceleration gives
+
+   .. math:: s = \\frac{v t_r}{2} + \\frac{v^2}{2a} - \\frac{a t_r^2}{24}.
+
+2. Steady-state cornering at 0.01 rad steer and 20 m/s (less on low friction,
+   see :func:`linear_range_steer_rad`): the yaw-rate gain
+   ``r / delta`` against linear theory ``V / (L + K V^2)`` with
+   ``K = params.understeer_gradient_rad_per_mps2(mu)`` (Rajamani eq. 3.16).
+3. Step steer (0.01 rad at 25 m/s, through the rate-limited actuator): the
+   steady yaw-rate gain and the 90 % response time (time from the steer
+   command until the yaw rate first reaches 90 % of its steady value, the
+   ISO 7401 response-time definition) against the closed-form response of the
+   linear 2-DOF bicycle model (the paper's Sec. V model) obtained from its
+   eigen-decomposition, with the same ramp input.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+import numpy as np
+
+from espp_traffic.types import Command, Longitudinal
+from espp_traffic.vehicle.model import VehicleModel
+from espp_traffic.vehicle.params import G_MPS2, VehicleParams, vehicle_params
+
+REPORT_MU_RANGE = (0.1, 1.2)
+_DT_S = 1e-3  # trace resolution of the report manoeuvres
+
+
+def _check_mu(mu: float) -> float:
+    if not (isinstance(mu, int | float) and math.isfinite(mu)):
+        raise ValueError(f"mu: must be a finite number, got {mu!r}")
+    lo, hi = REPORT_MU_RANGE
+    if not lo <= mu <= hi:
+        raise ValueError(f"mu: must lie in [{lo}, {hi}], got {mu}")
+    return float(mu)
+
+
+def _row(
+    test: str, quantity: str, unit: str, measured: float, reference: float, note: str
+) -> dict[str, Any]:
+    ratio = measured / reference if reference != 0.0 else math.nan
+    return {
+        "test": test,
+        "quantity": quantity,
+        "unit": unit,
+        "measured": float(measured),
+        "reference": float(reference),
+        "ratio": float(ratio),
+        "note": note,
+    }
+
+
+def _crossing(xs: np.ndarray, ys: np.ndarray, level: float) -> float:
+    """First ``x`` where ``ys`` (falling) passes ``level``, linearly interpolated."""
+    idx = int(np.argmax(ys <= level))
+    if idx == 0:
+        return float(xs[0])
+    x0, x1, y0, y1 = xs[idx - 1], xs[idx], ys[idx - 1], ys[idx]
+    return float(x0 + (level - y0) * (x1 - x0) / (y1 - y0))
+
+
+def abs_stop(params: VehicleParams, mu: float, speed_mps: float = 30.0) -> dict[str, float]:
+    """Full ABS stop from ``speed_mps``; distances, MFDD and the predicted distance."""
+    model = VehicleModel(params, mu, speed_mps=speed_mps)
+    cmd = Command(steer_rad=0.0, longitudinal=Longitudinal.FULL_BRAKE)
+    xs, vs, slips = [0.0], [speed_mps], []
+    t_limit = 5.0 * speed_mps / (mu * G_MPS2) + 5.0
+    while model.state.speed_mps > 0.0 and model.t_s < t_limit:
+        model.advance(cmd, _DT_S)
+        st = model.state
+        xs.append(st.x_m)
+        vs.append(st.vx_mps)
+        if st.vx_mps > 5.0 and model.t_s > params.brake_buildup_s:
+            slips.append(model.diagnostics.slip_ratio_front)
+    x_arr, v_arr = np.array(xs), np.array(vs)
+    v_b, v_e = 0.8 * speed_mps, 0.1 * speed_mps
+    s_b = _crossing(x_arr, v_arr, v_b)
+    s_e = _crossing(x_arr, v_arr, v_e)
+    mfdd = (v_b**2 - v_e**2) / (2.0 * (s_e - s_b))
+    t_max = sum(model.brake_capacity_nm)
+    m_eff = params.mass_kg + 2.0 * params.wheel_inertia_kgm2 / params.wheel_radius_m**2
+    t_r = params.brake_buildup_s * min(1.0, m_eff * mfdd * params.wheel_radius_m / t_max)
+    predicted = speed_mps * t_r / 2.0 + speed_mps**2 / (2.0 * mfdd) - mfdd * t_r**2 / 24.0
+    return {
+        "stop_distance_m": float(model.state.x_m),
+        "stop_time_s": float(model.t_s),
+        "friction_limit_m": speed_mps**2 / (2.0 * mu * G_MPS2),
+        "mfdd_mps2": float(mfdd),
+        "ramp_time_s": float(t_r),
+        "predicted_m": float(predicted),
+        "mean_slip_front": float(np.mean(slips)) if slips else math.nan,
+        "peak_slip_front": model.peak_slip_ratios[0],
+    }
+
+
+def linear_range_steer_rad(
+    params: VehicleParams, mu: float, speed_mps: float, steer_rad: float = 0.01
+) -> float:
+    """``steer_rad``, or less where it would ask for more than ``0.15 mu g`` of
+    steady lateral acceleration (linear theory: ``a_y = V^2 delta / (L + K V^2)``),
+    so that the tyres stay in their linear range on low friction."""
+    k_us = params.understeer_gradient_rad_per_mps2(mu)
+    limit = 0.15 * mu * G_MPS2 * (params.wheelbase_m + k_us * speed_mps**2) / speed_mps**2
+    return min(steer_rad, limit)
+
+
+def steady_cornering(
+    params: VehicleParams, mu: float, speed_mps: float = 20.0, steer_rad: float = 0.01
+) -> dict[str, float]:
+    """Constant steer at held speed until steady; yaw-rate gain vs linear theory.
+
+    The steer is limited by :func:`linear_range_steer_rad`.
+    """
+    steer_rad = linear_range_steer_rad(params, mu, speed_mps, steer_rad)
+    model = VehicleModel(params, mu, speed_mps=speed_mps)
+    cmd = Command(steer_rad=steer_rad, longitudinal=Longitudinal.HOLD_SPEED)
+    for _ in range(800):
+        model.advance(cmd, 0.01)
+    st = model.state
+    v = st.vx_mps
+    k_us = params.understeer_gradient_rad_per_mps2(mu)
+    return {
+        "yaw_rate_gain_1ps": st.r_radps / st.delta_rad,
+        "linear_gain_1ps": v / (params.wheelbase_m + k_us * v * v),
+        "speed_mps": v,
+        "steer_rad": steer_rad,
+    }
+
+
+def linear_bicycle(params: VehicleParams, mu: float, speed_mps: float) -> tuple[Any, Any]:
+    """Linear 2-DOF bicycle ``d/dt [v_y, r] = A [v_y, r] + B delta``.
+
+    ``m (v_y' + V r) = F_yf + F_yr``, ``I_z r' = l_f F_yf - l_r F_yr``,
+    ``F_yf = C_f (delta - (v_y + l_f r) / V)``, ``F_yr = -C_r (v_y - l_r r) / V``
+    (Rajamani ch. 2; the paper's Sec. V model in ``v_y = V beta`` form), with
+    ``C_f, C_r`` from ``params.cornering_stiffness_n_per_rad(mu)``.
+    """
+    cf, cr = params.cornering_stiffness_n_per_rad(mu)
+    m, iz, lf, lr, v = params.mass_kg, params.yaw_inertia_kgm2, params.lf_m, params.lr_m, speed_mps
+    a = np.array(
+        [
+            [-(cf + cr) / (m * v), -v - (cf * lf - cr * lr) / (m * v)],
+            [-(cf * lf - cr * lr) / (iz * v), -(cf * lf**2 + cr * lr**2) / (iz * v)],
+        ]
+    )
+    b = np.array([cf / m, cf * lf / iz])
+    return a, b
+
+
+def linear_ramp_step_yaw_rate(
+    a: np.ndarray, b: np.ndarray, steer_rad: float, ramp_s: float, t_s: np.ndarray
+) -> np.ndarray:
+    """Yaw rate of the linear model for ``delta(t) = steer min(t / ramp, 1)``, closed form.
+
+    With ``A = V diag(lambda) V^-1`` and ``x_s = -A^-1 b`` (unit-step steady
+    state), the unit-step response is ``(I - e^{At}) x_s`` and its integral
+    ``G(t) = (t I - A^-1 (e^{At} - I)) x_s``; the ramp-then-hold response is
+    ``steer / ramp (G(t) - G(t - ramp) 1[t > ramp])``.
+    """
+    lam, vec = np.linalg.eig(a)
+    vinv = np.linalg.inv(vec)
+    x_s = -np.linalg.solve(a, b)
+    coef = vinv @ x_s  # modal coordinates of x_s
+
+    def g(t: np.ndarray) -> np.ndarray:
+        t = np.maximum(t, 0.0)
+        modal = (np.exp(np.outer(t, lam)) - 1.0) / lam * coef  # A^-1 (e^{At} - I) x_s
+        return (np.outer(t, x_s) - (modal @ vec.T).real)[:, 1]
+
+    if ramp_s <= 0.0:
+        step = (np.exp(np.outer(t_s, lam)) * coef) @ vec.T
+        return steer_rad * (x_s[1] - step.real[:, 1])
+    return steer_rad / ramp_s * (g(t_s) - g(t_s - ramp_s))
+
+
+def step_steer(
+    params: VehicleParams, mu: float, speed_mps: float = 25.0, steer_rad: float = 0.01
+) -> dict[str, float]:
+    """Step steer at held speed: steady gain and 90 % response time vs the linear model.
+
+    The steer is limited by :func:`linear_range_steer_rad`.
+    """
+    steer_rad = linear_range_steer_rad(params, mu, speed_mps, steer_rad)
+    a, b = linear_bicycle(params, mu, speed_mps)
+    lam = np.linalg.eigvals(a)
+    # long enough for the slowest linear mode to decay below 1e-4 (at least 3 s)
+    duration = max(3.0, 9.2 / float(np.min(-lam.real)))
+    model = VehicleModel(params, mu, speed_mps=speed_mps)
+    cmd = Command(steer_rad=steer_rad, longitudinal=Longitudinal.HOLD_SPEED)
+    n = round(duration / _DT_S)
+    t = np.arange(1, n + 1) * _DT_S
+    r = np.empty(n)
+    for i in range(n):
+        model.advance(cmd, _DT_S)
+        r[i] = model.state.r_radps
+    r_ss = float(np.mean(r[-200:]))
+    ramp = abs(steer_rad) / params.max_steer_rate_radps
+    r_lin = linear_ramp_step_yaw_rate(a, b, steer_rad, ramp, t)
+    r_lin_ss = float(steer_rad * -np.linalg.solve(a, b)[1])
+
+    def t90(rr: np.ndarray, ss: float) -> float:
+        return _crossing(t, -rr / ss, -0.9)
+
+    return {
+        "yaw_rate_gain_1ps": r_ss / steer_rad,
+        "linear_gain_1ps": r_lin_ss / steer_rad,
+        "t90_s": t90(r, r_ss),
+        "linear_t90_s": t90(r_lin, r_lin_ss),
+        "steer_rad": steer_rad,
+        "overshoot": float(np.max(r) / r_ss - 1.0),
+        "linear_overshoot": float(np.max(r_lin) / r_lin_ss - 1.0),
+    }
+
+
+def vehicle_report(params: VehicleParams, mu: float) -> list[dict[str, Any]]:
+    """Run the three manoeuvres; one dict per comparison.
+
+    Keys: ``test``, ``quantity``, ``unit``, ``measured``, ``reference``,
+    ``ratio`` (measured / reference) and ``note``.
+    """
+    mu = _check_mu(mu)
+    rows = []
+    stop = abs_stop(params, mu)
+    rows.append(
+        _row(
+            "abs_stop_30mps",
+            "stop_distance_m",
+            "m",
+            stop["stop_distance_m"],
+            stop["friction_limit_m"],
+            "vs v^2/(2 mu g); longer by the brake build-up and the ABS efficiency",
+        )
+    )
+    rows.append(
+        _row(
+            "abs_stop_30mps",
+            "mean_deceleration_mps2",
+            "m/s^2",
+            stop["mfdd_mps2"],
+            mu * G_MPS2,
+            "MFDD (UN R13-H, 0.8 v0 to 0.1 v0) vs mu g; the ratio is the ABS efficiency",
+        )
+    )
+    rows.append(
+        _row(
+            "abs_stop_30mps",
+            "stop_distance_m",
+            "m",
+            stop["stop_distance_m"],
+            stop["predicted_m"],
+            f"vs v t_r/2 + v^2/(2a) - a t_r^2/24, a = MFDD, t_r = {stop['ramp_time_s']:.3f} s"
+            " (brake build-up to a); expected within 5 %",
+        )
+    )
+    rows.append(
+        _row(
+            "abs_stop_30mps",
+            "front_slip_ratio",
+            "1",
+            -stop["mean_slip_front"],
+            stop["peak_slip_front"],
+            "mean front braking slip under ABS (above 5 m/s) vs the tyre's peak slip",
+        )
+    )
+    corner = steady_cornering(params, mu)
+    rows.append(
+        _row(
+            "steady_cornering_20mps",
+            "yaw_rate_gain_1ps",
+            "1/s",
+            corner["yaw_rate_gain_1ps"],
+            corner["linear_gain_1ps"],
+            f"r/delta at {corner['steer_rad']:.4f} rad vs V/(L + K V^2); expected within 5 %",
+        )
+    )
+    step = step_steer(params, mu)
+    lam = np.linalg.eigvals(linear_bicycle(params, mu, 25.0)[0])
+    eig = ", ".join(f"{v.real:.2f}{v.imag:+.2f}j" for v in lam)
+    rows.append(
+        _row(
+            "step_steer_25mps",
+            "yaw_rate_gain_1ps",
+            "1/s",
+            step["yaw_rate_gain_1ps"],
+            step["linear_gain_1ps"],
+            f"steady r/delta after a {step['steer_rad']:.4f} rad step vs the linear 2-DOF model",
+        )
+    )
+    rows.append(
+        _row(
+            "step_steer_25mps",
+            "yaw_rate_t90_s",
+            "s",
+            step["t90_s"],
+            step["linear_t90_s"],
+            f"time to 90 % of the steady yaw rate vs the linear model's closed form "
+            f"(eigenvalues {eig} 1/s)",
+        )
+    )
+    return rows
+
+
+def format_table(rows: list[dict[str, Any]]) -> str:
+    """Plain-text table of :func:`vehicle_report` rows."""
+    head = f"{'test':<24} {'quantity':<24} {'unit':<6} {'measured':>10} {'reference':>10} "
+    head += f"{'ratio':>7}  note"
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        lines.append(
+            f"{r['test']:<24} {r['quantity']:<24} {r['unit']:<6} {r['measured']:>10.4g} "
+            f"{r['reference']:>10.4g} {r['ratio']:>7.4f}  {r['note']}"
+        )
+    return "\n".join(lines)
+
+
+def cli_main(args: Any) -> int:
+    """``espp-traffic vehicle-report [--vehicle CLASS] [--mu MU] [--json]``."""
+    mu = _check_mu(args.mu)
+    params = vehicle_params(args.vehicle)
+    rows = vehicle_report(params, mu)
+    if args.json:
+        print(json.dumps(rows, indent=2))
+    else:
+        print(f"vehicle {params.name}, mu {mu}")
+        print(format_table(rows))
+    return 0
