@@ -1,0 +1,242 @@
+"""Background traffic and the SUMO vehicle types of a run (the route file).
+
+Every travel lane gets a flow of ``traffic_vph`` vehicles per hour with
+exponential headways (SUMO's ``period="exp(rate)"``, a Poisson stream drawn
+from the run's ``--seed``), entering at the start of the road at the highest
+safe speed. Drivers' desired speeds are ``speedFactor`` times the lane speed,
+drawn per vehicle from a normal distribution centred on the ego's speed, so
+the traffic flows with the ego. :class:`TrafficParams` holds the drivers'
+car-following and lane-change parameters; :meth:`TrafficParams.aggressive`
+gives short headways and pushy, impatient lane changers (reference-facts:
+lcPushy, lcImpatience and lcSigma can even cause side collisions).
+
+The ego and the cutter get their own types, sized from their vehicle classes
+(:func:`espp_traffic.vehicle.params.vehicle_params`). The cutter's type carries
+the aggressive lane-change parameters that SUMO's own cut-in
+(``cutin = "sumo"``) uses: ``maxSpeedLat`` the scenario's peak lateral speed,
+``minGapLat = 0``, ``lcAssertive`` high, no lane-change noise.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+from espp_traffic.vehicle.params import VehicleParams
+
+EGO_TYPE = "ego_type"
+CUTTER_TYPE = "cutter_type"
+TRAFFIC_TYPE = "traffic_type"
+ROUTE_ID = "main"
+VEHICLE_MAX_SPEED_MPS = 50.0  # above every scenario speed, so the vType never caps a run
+
+
+@dataclass(frozen=True, slots=True)
+class TrafficParams:
+    """Driver parameters of the background traffic (SUMO vType attributes).
+
+    Defaults are SUMO's own (Krauss model, ``sigma`` 0.5, ``tau`` 1 s, minimum
+    gap 2.5 m, lane-change defaults from reference-facts), except the desired
+    speed, which is centred on the ego's speed.
+
+    Parameters
+    ----------
+    speed_ratio_mean, speed_ratio_dev
+        Mean and standard deviation of a driver's desired speed over the ego's
+        speed (truncated to [0.5, 1.5]).
+    tau_s, min_gap_m, sigma
+        Krauss desired time headway, standstill gap and driver imperfection.
+    accel_mps2, decel_mps2, emergency_decel_mps2
+        Comfortable acceleration and deceleration, and the emergency limit
+        (SUMO defaults 2.6, 4.5, 9.0; reference-facts "SUMO vType defaults").
+    lc_assertive, lc_cooperative, lc_speed_gain, lc_impatience, lc_pushy, lc_sigma
+        SL2015 lane-change parameters.
+    vehicle_length_m, vehicle_width_m
+        Body size of every traffic vehicle (default: the sedan class, 4.8 x 1.6 m).
+    """
+
+    speed_ratio_mean: float = 1.0
+    speed_ratio_dev: float = 0.1
+    tau_s: float = 1.0
+    min_gap_m: float = 2.5
+    sigma: float = 0.5
+    accel_mps2: float = 2.6
+    decel_mps2: float = 4.5
+    emergency_decel_mps2: float = 9.0
+    lc_assertive: float = 1.0
+    lc_cooperative: float = 1.0
+    lc_speed_gain: float = 1.0
+    lc_impatience: float = 0.0
+    lc_pushy: float = 0.0
+    lc_sigma: float = 0.0
+    vehicle_length_m: float = 4.8
+    vehicle_width_m: float = 1.6
+
+    def __post_init__(self) -> None:
+        ranges = {
+            "speed_ratio_mean": (0.5, 1.5),
+            "speed_ratio_dev": (0.0, 0.5),
+            "tau_s": (0.1, 5.0),
+            "min_gap_m": (0.0, 10.0),
+            "sigma": (0.0, 1.0),
+            "accel_mps2": (0.1, 10.0),
+            "decel_mps2": (0.1, 12.0),
+            "emergency_decel_mps2": (0.1, 12.0),
+            "lc_assertive": (0.0, 100.0),
+            "lc_cooperative": (0.0, 1.0),
+            "lc_speed_gain": (0.0, 100.0),
+            "lc_impatience": (-1.0, 1.0),
+            "lc_pushy": (0.0, 1.0),
+            "lc_sigma": (0.0, 1.0),
+            "vehicle_length_m": (2.0, 20.0),
+            "vehicle_width_m": (1.0, 3.0),
+        }
+        for name, (lo, hi) in ranges.items():
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and lo <= v <= hi):
+                raise ValueError(f"{name}: {v!r} is outside [{lo}, {hi}]")
+        if self.emergency_decel_mps2 < self.decel_mps2:
+            raise ValueError("emergency_decel_mps2: must be at least decel_mps2")
+
+    @classmethod
+    def aggressive(cls) -> TrafficParams:
+        """Short headways, more spread in speed, assertive and pushy lane changes."""
+        return cls(
+            speed_ratio_dev=0.15,
+            tau_s=0.6,
+            min_gap_m=1.0,
+            lc_assertive=3.0,
+            lc_cooperative=0.2,
+            lc_speed_gain=3.0,
+            lc_impatience=0.5,
+            lc_pushy=0.5,
+            lc_sigma=0.2,
+        )
+
+
+def _attrs(**kv: object) -> str:
+    return " ".join(f"{k}={quoteattr(str(v))}" for k, v in kv.items())
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.6g}"
+
+
+def _body_type(type_id: str, p: VehicleParams, **extra: object) -> str:
+    return (
+        "    <vType "
+        + _attrs(
+            id=type_id,
+            vClass="passenger",
+            length=_fmt(p.length_m),
+            width=_fmt(p.width_m),
+            maxSpeed=_fmt(VEHICLE_MAX_SPEED_MPS),
+            sigma="0",
+            speedFactor="1",
+            **extra,
+        )
+        + "/>"
+    )
+
+
+def cutter_lat_accel_mps2(lat_speed_mps: float, dy_m: float) -> float:
+    """Lateral acceleration limit (``lcAccelLat``) of SUMO's cut-in.
+
+    SUMO moves the cutter sideways with a trapezoidal lateral speed (rising at
+    ``lcAccelLat`` up to ``maxSpeedLat``). The scripted profile's sinusoid of
+    peak ``v`` over ``dy`` has a peak lateral acceleration ``2 v^2 / |dy|``;
+    the trapezoid gets 1.5 times that, so it reaches the peak speed and holds
+    it over about a third of the manoeuvre (chosen here; the scenario fixes
+    only the peak lateral speed).
+    """
+    return max(0.5, 1.5 * 2.0 * lat_speed_mps**2 / max(abs(dy_m), 0.1))
+
+
+def write_route_file(
+    path: str | Path,
+    *,
+    edge_id: str,
+    travel_lanes: tuple[int, ...],
+    ego: VehicleParams,
+    cutter: VehicleParams,
+    traffic: TrafficParams,
+    traffic_vph: float,
+    ego_speed_mps: float,
+    lane_speed_mps: float,
+    lat_speed_mps: float,
+    cutter_dy_m: float,
+) -> Path:
+    """Write the run's vehicle types, route and traffic flows; return the path."""
+    lines = ["<routes>"]
+    lines.append(_body_type(EGO_TYPE, ego, minGap="2.5", tau="1.0"))
+    lines.append(
+        _body_type(
+            CUTTER_TYPE,
+            cutter,
+            minGap="0.5",
+            tau="0.5",
+            maxSpeedLat=_fmt(lat_speed_mps),
+            lcAccelLat=_fmt(cutter_lat_accel_mps2(lat_speed_mps, cutter_dy_m)),
+            minGapLat="0",
+            lcAssertive="10",
+            lcPushy="1",
+            lcImpatience="1",
+            lcCooperative="0",
+            lcSigma="0",
+            lcSpeedGain="0",
+            lcKeepRight="0",
+            latAlignment="center",
+        )
+    )
+    mean = traffic.speed_ratio_mean * ego_speed_mps / lane_speed_mps
+    dev = traffic.speed_ratio_dev * mean
+    factor = f"normc({_fmt(mean)},{_fmt(dev)},{_fmt(0.5 * mean)},{_fmt(1.5 * mean)})"
+    lines.append(
+        "    <vType "
+        + _attrs(
+            id=TRAFFIC_TYPE,
+            vClass="passenger",
+            length=_fmt(traffic.vehicle_length_m),
+            width=_fmt(traffic.vehicle_width_m),
+            maxSpeed=_fmt(VEHICLE_MAX_SPEED_MPS),
+            speedFactor=factor,
+            tau=_fmt(traffic.tau_s),
+            minGap=_fmt(traffic.min_gap_m),
+            sigma=_fmt(traffic.sigma),
+            accel=_fmt(traffic.accel_mps2),
+            decel=_fmt(traffic.decel_mps2),
+            emergencyDecel=_fmt(traffic.emergency_decel_mps2),
+            lcAssertive=_fmt(traffic.lc_assertive),
+            lcCooperative=_fmt(traffic.lc_cooperative),
+            lcSpeedGain=_fmt(traffic.lc_speed_gain),
+            lcImpatience=_fmt(traffic.lc_impatience),
+            lcPushy=_fmt(traffic.lc_pushy),
+            lcSigma=_fmt(traffic.lc_sigma),
+        )
+        + "/>"
+    )
+    lines.append("    <route " + _attrs(id=ROUTE_ID, edges=edge_id) + "/>")
+    if traffic_vph > 0.0:
+        rate = traffic_vph / 3600.0
+        for lane in travel_lanes:
+            lines.append(
+                "    <flow "
+                + _attrs(
+                    id=f"traffic_l{lane}",
+                    type=TRAFFIC_TYPE,
+                    route=ROUTE_ID,
+                    begin="0",
+                    end="86400",
+                    period=f"exp({_fmt(rate)})",
+                    departLane=str(lane),
+                    departSpeed="max",
+                    departPos="base",
+                )
+                + "/>"
+            )
+    lines.append("</routes>")
+    out = Path(path)
+    out.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return out
