@@ -740,6 +740,12 @@ def render_html(data: DashboardData) -> str:
     return "".join(out)
 
 
+def _current_umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def build_dashboard(results_dir: Path, out_file: Path) -> Path:
     """Build the dashboard of a results folder into one self-contained HTML file.
 
@@ -767,6 +773,7 @@ def build_dashboard(results_dir: Path, out_file: Path) -> Path:
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             fh.write(text)
+        os.chmod(tmp_name, 0o666 & ~_current_umask())  # mkstemp makes it private (0600)
         os.replace(tmp_name, out_file)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):

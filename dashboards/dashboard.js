@@ -29,6 +29,9 @@ function label(col) { return D.labels[col] || col; }
 function chartTitle(text) { return { text, x: 0.02, xanchor: "left" }; }
 function colorOf(planner) { return PALETTE[D.planners.indexOf(planner) % PALETTE.length]; }
 function isNum(v) { return typeof v === "number" && Number.isFinite(v); }
+// min/max without spreading (long traces exceed the engine's argument limit)
+function minOf(xs, start = Infinity) { return xs.reduce((m, v) => (v < m ? v : m), start); }
+function maxOf(xs, start = -Infinity) { return xs.reduce((m, v) => (v > m ? v : m), start); }
 
 function wilson(k, n, z = Z95) {
   if (n <= 0) return { rate: null, lo: null, hi: null };
@@ -51,7 +54,7 @@ function mcnemarP(b, c) {
     if (i > 0) logC += Math.log(m - i + 1) - Math.log(i);
     logs.push(logC - m * Math.LN2);
   }
-  const top = Math.max(...logs);
+  const top = maxOf(logs);
   const tail = Math.exp(top) * logs.reduce((s, v) => s + Math.exp(v - top), 0);
   return Math.min(1, 2 * tail);
 }
@@ -436,11 +439,14 @@ function renderRun(runId) {
       y: [row.stop_y_m], marker: { symbol: "x", size: 11, color: "#000" } });
   }
   const xs = rows.map((r) => r.x_m).filter(isNum);
-  const x0 = Math.min(...xs);
-  const x1 = Math.max(...xs);
+  const x0 = minOf(xs);
+  const x1 = maxOf(xs);
   const edges = [0];
   for (const w of D.lane_widths_m) edges.push(edges[edges.length - 1] + w);
   const sw = isNum(row.shoulder_width_m) ? row.shoulder_width_m : 0;
+  const ys = rows.map((r) => r.y_m).filter(isNum);
+  const lowY = minOf(ys, -sw);
+  const highY = maxOf(ys, edges[edges.length - 1]);
   const shapes = [{
     type: "rect", name: "shoulder", xref: "x", yref: "y", x0, x1, y0: -sw, y1: 0,
     fillcolor: "rgba(120,120,120,0.18)", line: { width: 0 }, layer: "below",
@@ -458,7 +464,7 @@ function renderRun(runId) {
   const pathLayout = {
     title: chartTitle(`Path of ${runId}`),
     xaxis: { title: { text: label("x_m") } },
-    yaxis: { title: { text: label("y_m") }, range: [-sw - 1, edges[edges.length - 1] + 1] },
+    yaxis: { title: { text: label("y_m") }, range: [lowY - 1, highY + 1] },
     shapes, margin: { t: 45 }, legend: { orientation: "h" },
   };
   const p1 = Plotly.react("chart-path", traces, pathLayout, PLOT_CONFIG);
@@ -506,8 +512,8 @@ function buildFilters() {
     const values = ROWS.map((r) => r[p]);
     if (values.every((v) => v === null || typeof v === "number")) {
       const nums = values.filter(isNum);
-      const lo = Math.min(...nums);
-      const hi = Math.max(...nums);
+      const lo = minOf(nums);
+      const hi = maxOf(nums);
       STATE.ranges[p] = { min: lo, max: hi, lo, hi };
       for (const [end, v] of [["min", lo], ["max", hi]]) {
         const lab = document.createElement("label");

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 import types
 from pathlib import Path
@@ -50,6 +51,15 @@ def test_page_embeds_the_runs_as_written(batch: fx.Batch, tmp_path: Path) -> Non
     assert data["stale"] == []
     assert data["paper_table"] is False
     assert data["lane_widths_m"] == [4.0, 4.0]
+
+
+def test_page_is_readable_like_any_new_file(batch: fx.Batch, tmp_path: Path) -> None:
+    mask = os.umask(0o027)
+    try:
+        page = build_dashboard(batch.path, tmp_path / "page.html")
+    finally:
+        os.umask(mask)
+    assert page.stat().st_mode & 0o777 == 0o640
 
 
 def test_page_is_self_contained(batch: fx.Batch, tmp_path: Path) -> None:
