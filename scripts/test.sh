@@ -3,6 +3,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
+# headless Chromium for the dashboard's browser tests (Debian packages; needs root)
+bash scripts/install-browser.sh || echo "warning: Chromium not installed; browser tests will be skipped" >&2
 .venv/bin/ruff check .
 .venv/bin/ruff format --check .
 set +e

@@ -7,6 +7,7 @@ closed forms (``dashboard_fixtures.wilson_ref``, scipy's binomial test).
 
 from __future__ import annotations
 
+import os
 import shutil
 import tempfile
 from collections.abc import Iterator
@@ -29,6 +30,8 @@ from selenium.webdriver.support.ui import Select, WebDriverWait  # noqa: E402
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMEDRIVER = Path("/usr/bin/chromedriver")
 if not (CHROMIUM.exists() and CHROMEDRIVER.exists()):
+    if os.environ.get("CI"):  # CI must exercise the real browser, never skip it
+        raise RuntimeError("Chromium missing under CI: scripts/test.sh installs it")
     pytest.skip("Chromium missing: run scripts/install-browser.sh", allow_module_level=True)
 
 CHROME_FLAGS = (
