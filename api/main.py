@@ -15,6 +15,7 @@ import argparse
 import concurrent.futures
 import logging
 import multiprocessing
+import signal
 import threading
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
@@ -188,6 +189,10 @@ def _server_class() -> type:
         def handle_exit(self, sig: int, frame: Any) -> None:
             self._on_exit()
             super().handle_exit(sig, frame)
+            # a drained SIGTERM is a clean stop: exit 0 rather than re-raise the signal
+            captured = getattr(self, "_captured_signals", None)
+            if isinstance(captured, list) and sig == signal.SIGTERM:
+                captured[:] = [s for s in captured if s != signal.SIGTERM]
 
     return DrainingServer
 
