@@ -388,7 +388,7 @@ def _run_dask(
                 stopped = True
                 break
             first.append(submit())
-        queue = as_completed(first)
+        queue = as_completed(first, loop=client.loop)
         for fut in queue:
             index, rs = owners.pop(fut.key)
             try:

@@ -1,0 +1,142 @@
+"""espp-traffic batch / replay: exit codes, output, progress lines, replay checks."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import sys
+
+import pytest
+from batch_fakes import comparable_rows
+
+from espp_traffic.batch import executor
+from espp_traffic.batch.cli import TerminalProgress, replay_run
+from espp_traffic.batch.executor import Progress
+from espp_traffic.batch.sink import read_rows
+from espp_traffic.cli import main
+
+SPEC = {
+    "name": "cli",
+    "planners": ["cpf_cs", "espp_apf"],
+    "scenario": {"ego_speed_mps": [20, 30], "mu": [0.5, 0.75]},
+    "traces": "none",
+}
+
+
+@pytest.fixture
+def fake_default(monkeypatch):
+    """Make the default run function the fake one (the workers read it by name)."""
+    monkeypatch.setattr(executor, "DEFAULT_RUN_FN", "batch_fakes:fake_run")
+
+
+@pytest.fixture
+def spec_file(tmp_path):
+    path = tmp_path / "spec.json"
+    path.write_text(json.dumps(SPEC))
+    return path
+
+
+@pytest.fixture
+def done_batch(tmp_path, spec_file, fake_default, capsys):
+    out = tmp_path / "out"
+    assert main(["batch", str(spec_file), "--out", str(out), "--workers", "2", "--quiet"]) == 0
+    return out, capsys.readouterr()
+
+
+def test_batch_writes_everything_and_prints_the_summary(done_batch):
+    out, captured = done_batch
+    assert {p.name for p in out.iterdir()} >= {
+        "manifest.json",
+        "runs.csv",
+        "summary.csv",
+        "comparison.csv",
+    }
+    assert len(read_rows(out)) == 8
+    lines = captured.out.splitlines()
+    assert "8 runs done (0 errors), 0 already there, 8 in the spec" in lines[0]
+    assert lines[1].split()[:3] == ["planner", "n", "ok"]
+    with (out / "summary.csv").open() as fh:
+        alls = [r for r in csv.DictReader(fh) if r["group"] == "all"]
+    for r, line in zip(alls, lines[2:], strict=True):
+        assert line.split()[0] == r["planner"]
+        assert line.split()[3] == f"{float(r['collision_rate']):.3f}"
+    assert captured.err == ""  # --quiet
+
+
+def test_replay_reproduces_and_detects_a_changed_row(done_batch, tmp_path, capsys):
+    out, _ = done_batch
+    trace = tmp_path / "replay" / "s00001-espp_apf.csv"
+    assert main(["replay", str(out), "s00001-espp_apf", "--trace", str(trace)]) == 0
+    assert "reproduces the stored row" in capsys.readouterr().out
+    assert trace.read_text().startswith("t_s,vehicle_id,role,")
+    # change one stored value: the replay must notice and name the column
+    rows = read_rows(out)
+    header = list(rows[0])
+    for r in rows:
+        if r["run_id"] == "s00001-espp_apf":
+            r["min_distance_m"] = "123.0"
+    with (out / "runs.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=header, lineterminator="\n")
+        w.writeheader()
+        w.writerows(rows)
+    assert main(["replay", str(out), "s00001-espp_apf", "--trace", str(trace)]) == 1
+    err = capsys.readouterr().err
+    assert "min_distance_m: stored '123.0'" in err
+    result = replay_run(out, "s00001-espp_apf", trace)
+    assert set(result.differences) == {"min_distance_m"}  # wall-clock columns are ignored
+    assert main(["replay", str(out), "s00099-espp_apf", "--trace", str(trace)]) == 2
+    assert "run_id: 's00099-espp_apf' is not a run" in capsys.readouterr().err
+
+
+def test_rerun_resumes(done_batch, fake_default, capsys):
+    out, _ = done_batch
+    before = comparable_rows(out)
+    spec_path = out.parent / "spec.json"
+    assert main(["batch", str(spec_path), "--out", str(out), "--quiet"]) == 0
+    assert "0 runs done (0 errors), 8 already there" in capsys.readouterr().out
+    assert comparable_rows(out) == before
+
+
+def test_bad_input_exits_2_naming_the_field(tmp_path, spec_file, capsys, monkeypatch):
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(SPEC | {"scenario": {"mu": [0.5, 3.0]}}))
+    assert main(["batch", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "scenario.mu: 3.0 is outside the allowed range [0.1, 1.2]" in capsys.readouterr().err
+    assert main(["batch", "no-such-preset", "--out", str(tmp_path / "o")]) == 2
+    assert "neither a file nor a preset" in capsys.readouterr().err
+    # --dashboard without the builder fails before anything runs
+    monkeypatch.setitem(sys.modules, "dashboards.build", None)
+    out = tmp_path / "dash"
+    assert main(["batch", str(spec_file), "--out", str(out), "--dashboard"]) == 2
+    assert "--dashboard: the dashboard builder is not available" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def _progress(done, total=20):
+    return Progress(done=done, failed=1, total=total, skipped=0, rate_per_min=12.0, eta_s=90.0)
+
+
+def test_progress_plain_lines_every_tenth():
+    stream = io.StringIO()
+    reporter = TerminalProgress(stream)
+    for k in range(1, 21):
+        reporter(_progress(k))
+    reporter.finish()
+    lines = stream.getvalue().splitlines()
+    assert [int(x.split("/")[0]) for x in lines] == [1, *range(2, 21, 2)]
+    assert lines[-1] == "20/20 runs, 1 failed, 12.0 runs/min, 1m30s left"
+
+
+def test_progress_rewrites_one_line_on_a_tty():
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    stream = Tty()
+    reporter = TerminalProgress(stream)
+    for k in (1, 2, 10):
+        reporter(_progress(k, total=10))
+    assert "\n" not in stream.getvalue() and stream.getvalue().count("\r") == 3
+    reporter.finish()
+    assert stream.getvalue().endswith("10/10 runs, 1 failed, 12.0 runs/min, 1m30s left\n")
