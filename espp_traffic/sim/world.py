@@ -612,7 +612,7 @@ class SumoWorld:
         self._ego = ego
         self._guarded("advancing", self._advance, t_s, ego)
 
-    def _advance(self, t_s: float, ego: EgoState) -> None:
+    def _advance(self, t_s: float, ego: EgoState, *, control_step: bool = True) -> None:
         ls = _libsumo()
         v = ls.vehicle
         p = self.ego_params
@@ -631,8 +631,9 @@ class SumoWorld:
             self._record_collisions()
             self._refresh()
             self._cutin.after_sumo_step(self._t_sumo, ego)
-        self._cutin.at_control_step(t_s, ego, first=False)
-        self._t_ctrl = t_s
+        if control_step:
+            self._cutin.at_control_step(t_s, ego, first=False)
+            self._t_ctrl = t_s
 
     def push_cutter_pose(self, t_s: float, state: ObstacleState) -> None:
         """Place the cutter in SUMO at ``state`` (geometric centre) for the coming step."""
@@ -647,8 +648,51 @@ class SumoWorld:
         return self._info
 
     def external_collisions(self) -> list[str]:
-        """SUMO's collisions since the takeover: ``"collider -> victim (type, t, lane)"``."""
+        """SUMO's collisions since the takeover: ``"collider -> victim (type, t, lane)"``.
+
+        SUMO checks collisions only when it steps. When the loop ends between
+        two SUMO steps (it stops at the control step of its own box collision),
+        SUMO is first brought to the next step boundary with the ego carried on
+        at its last velocity, so its check sees the final configuration; this
+        happens once per control step and only then.
+        """
+        if self._running and self._ego is not None and self._t_ctrl > self._t_sumo + 1e-7:
+            self._guarded("checking collisions", self._flush)
         return list(self._collisions)
+
+    def _flush(self) -> None:
+        ego = self._ego
+        assert ego is not None  # checked by the caller
+        dt = self._t_sumo + self.step_s - self._t_ctrl
+        c, s = math.cos(ego.heading_rad), math.sin(ego.heading_rad)
+        ahead = replace(
+            ego,
+            t_s=ego.t_s + dt,
+            x_m=ego.x_m + (ego.vx_mps * c - ego.vy_mps * s) * dt,
+            y_m=ego.y_m + (ego.vx_mps * s + ego.vy_mps * c) * dt,
+        )
+        self._advance(self._t_sumo + self.step_s, ahead, control_step=False)
+
+    def vehicle_ids(self) -> list[str]:
+        """Every vehicle SUMO holds now (ego and cutter included)."""
+        return list(self._guarded("listing vehicles", _libsumo().vehicle.getIDList))
+
+    def coast(self, duration_s: float) -> None:
+        """Let SUMO drive every vehicle, the ego too, for ``duration_s`` (no pose pushes).
+
+        The floor of the co-simulation's cost (``benchmarks/bench_sumo.py``);
+        not for use inside a closed loop.
+        """
+        if not self._running:
+            raise WorldError("SumoWorld.coast() before start() or after close()")
+        n = math.ceil(duration_s / self.step_s - _EPS)
+
+        def run() -> None:
+            for _ in range(n):
+                self._sumo_step()
+                self._record_collisions()
+
+        self._guarded("coasting", run)
 
     def close(self) -> None:
         """Close SUMO and remove the run's files; safe to call twice."""

@@ -275,3 +275,21 @@ def test_close_twice_and_a_stale_world(open_world, tmp_path) -> None:
     w2.close()
     w2.close()
     assert 'id="ego"' in fcd.read_text()
+
+
+def test_collision_between_sumo_steps_is_still_reported(open_world) -> None:
+    # stop at the first control step whose boxes overlap, as the loop does
+    w = SumoWorld(make_spec(gap_m=3.3), cutin_lead_s=0.5)
+    open_world.append(w)
+    ego = w.start()
+    t = math.nan
+    for t_k, e, obs in _drive(w, ego, 5.0):
+        if overlap(_ego_box(e), _box(_cutter(obs))):
+            t = t_k
+            break
+    assert abs(t / 0.1 - round(t / 0.1)) > 0.05  # the contact falls between SUMO steps
+    hits = w.external_collisions()
+    (hit,) = [h for h in hits if "ego" in h and "cutter" in h]
+    t_sumo = float(hit.split("t=")[1].split(" s")[0])
+    assert t < t_sumo < t + 0.1  # SUMO checked at its next step, carried on to it
+    assert w.external_collisions() == hits  # asking again changes nothing
