@@ -293,3 +293,17 @@ def test_collision_between_sumo_steps_is_still_reported(open_world) -> None:
     t_sumo = float(hit.split("t=")[1].split(" s")[0])
     assert t < t_sumo < t + 0.1  # SUMO checked at its next step, carried on to it
     assert w.external_collisions() == hits  # asking again changes nothing
+
+
+def test_freeway3_with_a_narrow_shoulder_and_a_sumo_cutin(open_world) -> None:
+    spec = make_spec(network="freeway3", shoulder_width_m=2.5, cutin="sumo", traffic_vph=800.0)
+    w = SumoWorld(spec, ego_lane=1)
+    open_world.append(w)
+    assert w.road.shoulder_width_m == 2.5 and w.road.lane_widths_m == (3.75,) * 3
+    ego = w.start()
+    assert ego.y_m == pytest.approx(w.road.lane_centres_m[1], abs=0.01)  # the middle lane
+    for _ in _drive(w, ego, 4.5):
+        pass
+    info = w.cutin()
+    assert info.cross_time_s is not None
+    assert _cutter(w.obstacles(4.5)).y_m == pytest.approx(w.road.lane_centres_m[1], abs=0.05)
