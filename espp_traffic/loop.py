@@ -293,7 +293,12 @@ def run_closed_loop(
         "collision_with": collision_with,
         "collision_time_s": rel(collision_t),
         "impact_speed_mps": impact_speed,
-        "sumo_collision": (bool(external) if sc.backend == "sumo" else None),
+        # SUMO's own reports name "collider -> victim"; only those with the ego count
+        "sumo_collision": (
+            any("ego" in c.replace("->", " ").split() for c in external)
+            if sc.backend == "sumo"
+            else None
+        ),
         "safe_stop": stopped and collision_t is None and not left_pavement and in_shoulder,
         "stop_x_m": ego.x_m if stopped else None,
         "stop_y_m": ego.y_m if stopped else None,
