@@ -1,0 +1,177 @@
+"""The four planners on hand-built situations, and the registry."""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import pytest
+from planning_scenes import cutting_in_obstacle, ego_at
+
+from espp_traffic.planning import (
+    Planner,
+    PlannerConfig,
+    StepRecord,
+    make_planner,
+    planner_names,
+    register_planner,
+)
+from espp_traffic.planning import registry as reg
+from espp_traffic.planning.espp import stop_band_m
+from espp_traffic.types import Command, Longitudinal
+
+BUILTINS = ["apf_fb", "apf_no_lr", "cpf_cs", "espp_apf"]
+
+
+def _planner(name, road, sedan, **overrides):
+    p = make_planner(name)
+    p.reset(road, sedan, PlannerConfig.from_overrides(overrides, reaction_time_s=0.3))
+    return p
+
+
+def _run_blind_alley(p, n: int = 40) -> list[tuple[Command, StepRecord]]:
+    """Ego at 30 m/s, 1.3 m above the edge, a braking sedan cutting in 10 m ahead."""
+    out = []
+    for k in range(n):
+        t = 0.01 * k
+        ego = ego_at(t, x_m=0.3 * k)
+        cmd = p.step(t, ego, [cutting_in_obstacle(x_m=10.0 + 0.3 * k)])
+        out.append((cmd, p.last_record))
+    return out
+
+
+def test_builtins_are_registered_and_satisfy_the_protocol(road, sedan) -> None:
+    assert set(BUILTINS) <= set(planner_names())
+    for name in BUILTINS:
+        assert isinstance(make_planner(name), Planner)
+
+
+def test_unknown_planner_lists_the_known_ones() -> None:
+    with pytest.raises(ValueError, match=r"unknown; known planners: .*espp_apf"):
+        make_planner("no_such_planner")
+
+
+def test_a_user_planner_can_be_registered(monkeypatch, road, sedan) -> None:
+    monkeypatch.setattr(reg, "_REGISTRY", dict(reg._REGISTRY))
+
+    class Straight:
+        last_record = None
+
+        def reset(self, road, vehicle, config) -> None:
+            self.v = None
+
+        def step(self, t_s, ego, obstacles) -> Command:
+            return Command(0.0, Longitudinal.HOLD_SPEED, target_speed_mps=ego.speed_mps)
+
+    register_planner("straight", Straight)
+    assert "straight" in planner_names()
+    p = make_planner("straight")
+    p.reset(road, sedan, PlannerConfig())
+    assert p.step(0.0, ego_at(), []).steer_rad == 0.0
+    with pytest.raises(ValueError, match="already registered"):
+        register_planner("straight", Straight)
+    register_planner("straight", Straight, replace=True)
+    with pytest.raises(ValueError, match="callable"):
+        register_planner("bad", 3)  # type: ignore[arg-type]
+
+
+def test_entry_points_are_loaded_lazily(monkeypatch) -> None:
+    monkeypatch.setattr(reg, "_REGISTRY", dict(reg._REGISTRY))
+    monkeypatch.setattr(reg, "_entry_points_loaded", False)
+    loaded = []
+
+    def fake_entry_points(group: str):
+        assert group == "espp_traffic.planners"
+
+        def load():
+            loaded.append(True)
+            return lambda: make_planner("cpf_cs")
+
+        return [SimpleNamespace(name="plugin_pf", load=load)]
+
+    monkeypatch.setattr(reg, "entry_points", fake_entry_points)
+    assert "plugin_pf" in planner_names()
+    assert not loaded  # listing does not import the plugin
+    assert isinstance(make_planner("plugin_pf"), Planner)
+    assert loaded == [True]
+
+
+@pytest.mark.parametrize("name", BUILTINS)
+def test_no_obstacle_keeps_the_lane_at_constant_speed(name, road, sedan) -> None:
+    p = _planner(name, road, sedan)
+    for k in range(30):
+        cmd = p.step(0.01 * k, ego_at(0.01 * k, x_m=0.3 * k), [])
+        rec = p.last_record
+        assert cmd.longitudinal is Longitudinal.HOLD_SPEED
+        assert cmd.target_speed_mps == pytest.approx(30.0)
+        assert not rec.triggered and not rec.emergency_bounds
+        assert rec.mpc_ok
+        # the field's valley in the right lane lies about 1.3 m above the edge
+        assert 1.0 < rec.y_ref_last_m < 1.6
+        assert abs(cmd.steer_rad) < 0.02
+        assert 0.0 < rec.compute_time_s < 1.0
+
+
+def test_espp_apf_triggers_brakes_after_the_reaction_time_and_targets_the_shoulder(
+    road, sedan
+) -> None:
+    steps = _run_blind_alley(_planner("espp_apf", road, sedan))
+    _, rec0 = steps[0]
+    assert rec0.triggered and rec0.trigger_time_s == 0.0
+    assert rec0.d_e2r_m < rec0.d_brake_m
+    assert rec0.qp_status == "solved" and rec0.qp_iterations > 0
+    assert rec0.path_coeffs is not None and rec0.stop_status == "ok"
+    lo, hi = stop_band_m(road.y_lower_m, road.y_esl_m, sedan.width_m, 0.3)
+    x_sp, y_sp = rec0.stop_point
+    assert lo - 1e-9 <= y_sp <= hi + 1e-9  # the whole vehicle stops on the shoulder
+    assert x_sp > 0.0
+    for k, (cmd, rec) in enumerate(steps):
+        assert rec.triggered and rec.emergency_bounds  # latched; MPC bound on the shoulder
+        expected = Longitudinal.FULL_BRAKE if 0.01 * k >= 0.3 - 1e-9 else Longitudinal.HOLD_SPEED
+        assert cmd.longitudinal is expected
+        assert rec.y_ref_last_m < 1.3  # references lead down towards the shoulder
+        assert rec.stop_point == rec0.stop_point  # path kept while it stays feasible
+    assert steps[-1][0].steer_rad < 0.0  # steering right
+
+
+def test_baselines_in_the_blind_alley(road, sedan) -> None:
+    cpf = _run_blind_alley(_planner("cpf_cs", road, sedan), n=35)
+    assert all(not r.triggered for _, r in cpf)
+    assert all(c.longitudinal is Longitudinal.HOLD_SPEED for c, _ in cpf)
+    fb = _run_blind_alley(_planner("apf_fb", road, sedan), n=35)
+    assert fb[0][1].triggered and not fb[0][1].emergency_bounds
+    assert fb[-1][0].longitudinal is Longitudinal.FULL_BRAKE
+    assert fb[-1][1].stop_point is None
+    nolr = _run_blind_alley(_planner("apf_no_lr", road, sedan), n=35)
+    assert nolr[0][1].triggered and nolr[-1][1].emergency_bounds
+    assert nolr[-1][0].longitudinal is Longitudinal.FULL_BRAKE
+    # without the lower edge field the references drop below where apf_fb's stay
+    assert nolr[-1][1].y_ref_last_m < fb[-1][1].y_ref_last_m
+
+
+def test_reaction_time_shifts_the_braking(road, sedan) -> None:
+    steps = _run_blind_alley(_planner("espp_apf", road, sedan, reaction_time_s=0.1), n=15)
+    first = next(k for k, (c, _) in enumerate(steps) if c.longitudinal is Longitudinal.FULL_BRAKE)
+    assert first == 10
+
+
+def test_standstill_holds_brake_and_steering(road, sedan) -> None:
+    p = _planner("espp_apf", road, sedan)
+    ego = ego_at(v=0.1)
+    ego = type(ego)(**{**{f: getattr(ego, f) for f in ego.__slots__}, "steer_rad": 0.05})
+    cmd = p.step(0.0, ego, [])
+    assert cmd == Command(0.05, Longitudinal.FULL_BRAKE)
+    assert p.last_record.mpc_status == "standstill"
+
+
+def test_step_before_reset_is_an_error() -> None:
+    with pytest.raises(RuntimeError, match="reset"):
+        make_planner("cpf_cs").step(0.0, ego_at(), [])
+
+
+def test_d_brake_in_the_record_is_the_lyubenov_distance(road, sedan) -> None:
+    p = _planner("apf_fb", road, sedan)
+    p.step(0.0, ego_at(), [])
+    a = 0.9 * 0.75 * 9.81
+    assert p.last_record.d_brake_m == pytest.approx(30.0 * (0.3 + 0.1) + 900.0 / (2 * a))
+    assert math.isinf(p.last_record.d_e2r_m) or p.last_record.d_e2r_m > 0
