@@ -1,4 +1,9 @@
-"""Dependencies shared by the routes (``Annotated`` aliases)."""
+"""Dependencies shared by the routes (``Annotated`` aliases).
+
+They are ``async`` on purpose: each is a few microseconds of work (one
+indexed SQLite read at most, which WAL never blocks), so running them on the
+event loop saves a thread hop per dependency on every call.
+"""
 
 from __future__ import annotations
 
@@ -16,15 +21,15 @@ from api.store import JOB_ID_PATTERN, JobRecord, JobStore
 _bearer = HTTPBearer(auto_error=False, description="the service's ESPP_API_TOKEN")
 
 
-def get_settings(request: Request) -> Settings:
+async def get_settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
-def get_store(request: Request) -> JobStore:
+async def get_store(request: Request) -> JobStore:
     return request.app.state.store
 
 
-def get_runner(request: Request) -> JobRunner:
+async def get_runner(request: Request) -> JobRunner:
     return request.app.state.runner
 
 
@@ -33,7 +38,7 @@ StoreDep = Annotated[JobStore, Depends(get_store)]
 RunnerDep = Annotated[JobRunner, Depends(get_runner)]
 
 
-def require_token(
+async def require_token(
     settings: SettingsDep,
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
 ) -> None:
@@ -58,7 +63,7 @@ RunId = Annotated[
 ]
 
 
-def get_job(job_id: JobId, store: StoreDep) -> JobRecord:
+async def get_job(job_id: JobId, store: StoreDep) -> JobRecord:
     """The job named in the path (its id already checked against the pattern), else 404."""
     job = store.get(job_id)
     if job is None:

@@ -18,6 +18,13 @@ Lifecycle of a job
 * ``failed`` when the batch layer raised, or the job passed the per-job time
   limit (``job_time_limit_s``, wall-clock seconds summed over every attempt).
 
+CPU priority
+------------
+Each runner thread lowers its own scheduling priority by ``worker_nice``
+before it starts any job; on Linux the worker processes it spawns inherit it,
+so while every core is busy with simulations the service's event loop still
+gets the CPU first and status calls stay fast.
+
 Restarts and draining
 ---------------------
 On start-up every job found ``running`` (the service was killed) is put back
@@ -36,6 +43,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
+import os
 import threading
 import time
 from collections.abc import Callable
@@ -162,7 +170,19 @@ class JobRunner:
 
     # ------------------------------------------------------------------ work
 
+    def _lower_priority(self) -> None:
+        """Renice this thread; the worker processes it starts inherit it (Linux)."""
+        nice = self.settings.worker_nice
+        if nice <= 0 or not hasattr(os, "setpriority"):
+            return
+        try:
+            tid = threading.get_native_id()
+            os.setpriority(os.PRIO_PROCESS, tid, os.getpriority(os.PRIO_PROCESS, tid) + nice)
+        except OSError:  # not allowed here: run at the service's own priority
+            log.warning("could not lower the priority of the job runner (worker_nice)")
+
     def _loop(self) -> None:
+        self._lower_priority()
         while not self._stopping.is_set():
             try:
                 job = self.store.claim_next()

@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures
+import contextlib
 import logging
 import multiprocessing
+import os
 import signal
 import threading
 from collections.abc import AsyncIterator, Callable
@@ -102,6 +104,13 @@ class BodySizeLimit:
         await self.app(scope, replay, send)
 
 
+def _renice(increment: int) -> None:
+    """Process-pool initializer: run replays below the service's priority."""
+    if increment > 0 and hasattr(os, "nice"):
+        with contextlib.suppress(OSError):
+            os.nice(increment)
+
+
 def create_app(settings: Settings | None = None, *, run_batch: RunBatch | None = None) -> FastAPI:
     """Build the service.
 
@@ -132,6 +141,8 @@ def create_app(settings: Settings | None = None, *, run_batch: RunBatch | None =
                         concurrent.futures.ProcessPoolExecutor(
                             max_workers=settings.trace_workers,
                             mp_context=multiprocessing.get_context("spawn"),
+                            initializer=_renice,
+                            initargs=(settings.worker_nice,),
                         )
                     )
                 return pool[0]

@@ -44,6 +44,13 @@ class Settings(BaseSettings):
     job_time_limit_s: float = Field(
         86_400.0, gt=0.0, le=31_536_000.0, description="wall-clock limit of one job"
     )
+    worker_nice: int = Field(
+        10,
+        ge=0,
+        le=19,
+        description="niceness added to the simulation processes (and the job runner "
+        "threads that start them), so API calls get the CPU first; 0 = none",
+    )
     trace_workers: int = Field(1, ge=1, le=64, description="processes replaying traces")
     events_interval_s: float = Field(
         0.25, gt=0.0, le=60.0, description="how often the event stream looks for progress"

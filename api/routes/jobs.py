@@ -195,9 +195,12 @@ def list_jobs(
     summary="A job: status, progress, timestamps, and the summary once it has ended",
     responses={404: {"description": "no such job"}},
 )
-def get_job(job: JobDep, settings: SettingsDep) -> JobPublic:
-    summary = results.summary_records(settings, job) if job.terminal else None
-    return JobPublic.from_record(job, detail=True, summary=summary)
+async def get_job(job: JobDep, settings: SettingsDep) -> Response:
+    summary = None
+    if job.terminal:
+        summary = await run_in_threadpool(results.summary_records, settings, job)
+    public = JobPublic.from_record(job, detail=True, summary=summary)
+    return Response(public.model_dump_json(), media_type="application/json")
 
 
 def _table(request: Request, fmt: str | None, data: bytes, filename: str) -> Response:
