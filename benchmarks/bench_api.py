@@ -13,7 +13,8 @@ by one untimed call) send a bounded number of ``GET /v1/jobs/{id}`` calls,
 back to back, then stop; the latency
 of every call (client side, ``time.perf_counter``) gives the median and p99.
 The load generator runs on the same machine, so its own scheduling is in the
-numbers. Writes ``benchmarks/results/api.json`` and ``api.md``.
+numbers, and so is any other load on the machine (the 1-minute load average
+before each window is recorded). Writes ``benchmarks/results/api.json`` and ``api.md``.
 
 Usage: ``.venv/bin/python benchmarks/bench_api.py [--requests 2000] [--clients 50]``
 """
@@ -184,6 +185,7 @@ def measure(run_fn: str | None, n_clients: int, n_requests: int, data: Path) -> 
                     raise RuntimeError("the job did not start")
                 time.sleep(0.2)
             before = c.get(path).json()
+            load_1min = os.getloadavg()[0]
             t0 = time.perf_counter()
             latencies = asyncio.run(_clients(server.url, path, n_clients, n_requests))
             wall = time.perf_counter() - t0
@@ -194,6 +196,7 @@ def measure(run_fn: str | None, n_clients: int, n_requests: int, data: Path) -> 
         out["window_s"] = round(wall, 3)
         out["requests_per_s"] = round(len(latencies) / wall, 1)
         out["runs_finished_in_window"] = after["progress"]["done"] - before["progress"]["done"]
+        out["load_average_1min_before"] = round(load_1min, 2)
         return out
     finally:
         server.stop()
