@@ -3,12 +3,17 @@
 Local (the default)
     ``workers`` processes (default: the usable cores) started with the
     ``spawn`` method, each running one run at a time (libsumo holds one
-    simulation per process). The parent never imports the runner or libsumo.
+    simulation per process) with one thread per numeric library
+    (``OMP_NUM_THREADS=1`` etc. unless set; the pool is the parallelism, as in
+    Dask's nanny). The parent never imports the runner or libsumo.
     A small supervisor hands each idle worker the next run over a pipe and
     waits on every pipe and process sentinel at once, so a worker that dies
     (segfault, ``os._exit``, OOM kill) is noticed at once: its run is recorded
     as ``status = error`` with the reason (exit code or signal) and a fresh
-    worker takes its place; the batch goes on. A run that passes the spec's
+    worker takes its place; the batch goes on. A worker that dies *before*
+    beginning its run (it could not start) has its run put back in the queue;
+    three such deaths in a row stop the batch with a ``RuntimeError``, so a
+    broken environment never fills ``runs.csv`` with error rows. A run that passes the spec's
     wall-clock ``time_limit_s`` is stopped the same way (its worker is killed
     and replaced).
 
@@ -53,8 +58,16 @@ from espp_traffic.schema import RunResult, RunSpec, scenario_columns
 DEFAULT_RUN_FN = "espp_traffic.runner:run_one"
 #: seconds a run may overrun the limit before the supervisor kills its worker
 _KILL_GRACE_S = 2.0
+#: consecutive worker deaths before any run began after which the batch stops
+_MAX_LOST_BEFORE_START = 3
 #: what a worker sends when it begins a run (the time limit counts from then)
 _STARTED = "started"
+#: one thread per numeric library in a worker: the pool is the parallelism (as Dask's nanny)
+_SINGLE_THREAD_ENV = {
+    "OMP_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+}
 
 RunFn = Callable[..., Any]
 RunFnRef = RunFn | str
@@ -243,7 +256,14 @@ class _Slot:
         self.proc = self._ctx.Process(
             target=_worker_main, args=(child, self._run_fn), daemon=True, name="espp-worker"
         )
-        self.proc.start()
+        # the child inherits the environment at start; a value the user set is kept
+        added = {k: v for k, v in _SINGLE_THREAD_ENV.items() if k not in os.environ}
+        os.environ.update(added)
+        try:
+            self.proc.start()
+        finally:
+            for k in added:
+                os.environ.pop(k, None)
         child.close()
         self.conn = parent
 
@@ -288,6 +308,7 @@ def _run_local(
     slots = [_Slot(ctx, run_fn) for _ in range(min(n_workers, len(pending)))]
     limit = spec.time_limit_s
     stopped = False
+    lost_before_start = 0  # consecutive runs whose worker died before beginning them
     try:
         while True:
             for slot in slots:
@@ -309,16 +330,40 @@ def _run_local(
             waitables = [s.conn for s in busy] + [s.proc.sentinel for s in busy]
             multiprocessing.connection.wait(waitables, timeout=timeout)
             for slot, task in zip(busy, tasks, strict=True):
+                was_running = slot.running
                 record = _collect(slot, task, limit)
-                if record is not None:
+                if slot.running and not was_running:
+                    lost_before_start = 0
+                if isinstance(record, _NotStarted):
+                    # the worker died before the run began: not the run's fault
+                    pending.appendleft(task)
+                    lost_before_start += 1
+                    if lost_before_start >= _MAX_LOST_BEFORE_START:
+                        raise RuntimeError(
+                            f"workers: {lost_before_start} worker processes in a row died "
+                            f"before starting a run ({record.reason}); see their stderr. A batch "
+                            "must be started from an importable script or module (not stdin)."
+                        )
+                elif record is not None:
+                    lost_before_start = 0
                     on_record(record)
     finally:
         for slot in slots:
             slot.shutdown()
 
 
-def _collect(slot: _Slot, task: tuple[int, RunSpec], limit: float | None) -> RunRecord | None:
-    """The slot's finished run, an error record if its worker died or overran, else None."""
+@dataclass(frozen=True, slots=True)
+class _NotStarted:
+    """A worker died before it began its run (start-up failure, or killed while idle)."""
+
+    reason: str
+
+
+def _collect(
+    slot: _Slot, task: tuple[int, RunSpec], limit: float | None
+) -> RunRecord | _NotStarted | None:
+    """The slot's finished run; an error record if its worker died during the run or
+    overran the limit; ``_NotStarted`` if it died before the run began; else None."""
     index, spec = task
     reason = None
     while reason is None and slot.conn.poll():
@@ -341,6 +386,9 @@ def _collect(slot: _Slot, task: tuple[int, RunSpec], limit: float | None) -> Run
         reason = f"run exceeded the time limit of {limit:g} s; its worker process was stopped"
     if reason is None:
         return None
+    if not slot.running:
+        slot.discard()
+        return _NotStarted(reason.replace(" during this run", ""))
     wall = time.monotonic() - slot.started
     slot.discard()
     row = error_row(spec, reason, wall)

@@ -101,3 +101,13 @@ def comparable_rows(out_dir) -> dict[str, dict[str, str]]:
     keyed = {r["run_id"]: {k: v for k, v in r.items() if k not in skip} for r in rows}
     assert len(keyed) == len(rows), "duplicate run ids in runs.csv"
     return keyed
+
+
+class DiesOnArrival:
+    """A run function whose worker process exits while unpickling it (a start-up failure)."""
+
+    def __reduce__(self):
+        return (os._exit, (3,))
+
+    def __call__(self, spec: RunSpec, *, trace: bool = False) -> FakeOutput:
+        return fake_run(spec, trace=trace)

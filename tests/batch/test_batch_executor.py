@@ -190,3 +190,12 @@ def test_another_spec_is_refused(tmp_path):
         run_batch(b, tmp_path, workers=1, run_fn=fake_run)
     with pytest.raises(ValueError, match="workers: must be at least 1"):
         run_batch(a, tmp_path / "x", workers=0, run_fn=fake_run)
+
+
+def test_workers_that_cannot_start_stop_the_batch_without_rows(tmp_path):
+    spec = grid_spec(n_speeds=2)
+    with pytest.raises(RuntimeError, match=r"3 worker processes in a row died before starting"):
+        run_batch(spec, tmp_path, workers=2, run_fn=batch_fakes.DiesOnArrival())
+    assert read_rows(tmp_path) == []  # nothing recorded as done: a rerun runs everything
+    outcome = run_batch(spec, tmp_path, workers=1, run_fn=fake_run)
+    assert (outcome.done, outcome.skipped) == (6, 0)
