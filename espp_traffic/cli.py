@@ -70,7 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ego-speed", type=float, default=30.0, help="m/s")
     p.add_argument("--gap", type=float, default=None, help="m; default one body length")
     p.add_argument("--lat-speed", type=float, default=2.0, help="cutter peak lateral m/s")
-    p.add_argument("--decel", type=float, default=7.0, help="cutter deceleration m/s^2")
+    p.add_argument(
+        "--decel", type=float, default=None, help="cutter deceleration m/s^2 (default mu g)"
+    )
     p.add_argument("--traffic", type=float, default=0.0, help="vehicles per hour per lane")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--fcd", metavar="FILE", help="write SUMO's FCD output")

@@ -97,7 +97,7 @@ class SceneWorld:
             y_target_m=self.road.lane_centres_m[0],
             speed0_mps=self._cut_v0,
             peak_lat_speed_mps=sc.lat_speed_mps,
-            decel_mps2=sc.cutter_decel_mps2,
+            decel_mps2=sc.cutter_decel_resolved_mps2,
             width_m=self.cutter_params.width_m,
             y_lane_edge_m=self.road.lane_edges_m[1],
         )

@@ -16,6 +16,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+G_MPS2 = 9.81
+
 Backend = Literal["harness", "sumo"]
 CutinKind = Literal["scripted", "sumo"]
 Status = Literal["ok", "error"]
@@ -43,8 +45,12 @@ class ScenarioParams(BaseModel):
     lat_speed_mps: float = Field(
         2.0, gt=0.0, le=4.0, description="cutter's peak lateral speed (R157: 0.5-3)"
     )
-    cutter_decel_mps2: float = Field(
-        7.0, ge=0.0, le=10.0, description="cutter's braking once in the ego lane"
+    cutter_decel_mps2: float | None = Field(
+        None,
+        ge=0.0,
+        le=12.0,
+        description="cutter's braking once in the ego lane; None = full braking at the "
+        "road's friction limit mu g (the paper: the obstacle 'brakes fully')",
     )
     mu: float = Field(0.75, ge=0.1, le=1.2, description="road friction; paper Table I: 0.75")
     traffic_vph: float = Field(
@@ -55,11 +61,22 @@ class ScenarioParams(BaseModel):
     sensor_range_m: float = Field(150.0, gt=5.0, le=500.0)
     shoulder_width_m: float = Field(3.5, ge=2.0, le=5.0)
     reaction_time_s: float = Field(
-        0.3, ge=0.0, le=2.0, description="automated system's reaction time before braking"
+        0.75,
+        ge=0.0,
+        le=2.0,
+        description="time from sensing the emergency to full braking; default 0.75 s, the "
+        "UN R157 reference reaction time",
     )
     time_limit_s: float = Field(15.0, gt=0.0, le=120.0, description="after the cut-in starts")
     sumo_step_s: float = Field(0.1, gt=0.0, le=1.0, description="SUMO step (sumo backend)")
     planner_params: dict[str, float] = Field(default_factory=dict)
+
+    @property
+    def cutter_decel_resolved_mps2(self) -> float:
+        """The cutter's deceleration: the given value, or ``mu g`` when it is None."""
+        if self.cutter_decel_mps2 is not None:
+            return self.cutter_decel_mps2
+        return self.mu * G_MPS2
 
 
 class RunSpec(BaseModel):
@@ -147,13 +164,20 @@ class RunResult(BaseModel):
 def scenario_columns(spec: RunSpec) -> dict[str, object]:
     """The identity and scenario columns of a result row for ``spec``.
 
-    ``gap_m`` is resolved here so that the row always carries a number: the
-    default gap is one cutter body length.
+    ``gap_m`` and ``cutter_decel_mps2`` are resolved here so that the row always
+    carries numbers: the default gap is one cutter body length, the default
+    deceleration the friction limit ``mu g``.
     """
     from espp_traffic.vehicle.params import vehicle_params
 
     sc = spec.scenario
     gap = sc.gap_m if sc.gap_m is not None else vehicle_params(sc.cutter_vehicle).length_m
     fields = {k: v for k, v in sc.model_dump().items() if k in RunResult.model_fields}
-    fields.update(run_id=spec.run_id, planner=spec.planner, seed=spec.seed, gap_m=gap)
+    fields.update(
+        run_id=spec.run_id,
+        planner=spec.planner,
+        seed=spec.seed,
+        gap_m=gap,
+        cutter_decel_mps2=sc.cutter_decel_resolved_mps2,
+    )
     return fields

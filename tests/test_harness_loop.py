@@ -80,7 +80,9 @@ def test_gap_at_trigger_is_the_requested_gap():
 
 
 def test_crossing_gap_and_ttc_match_the_closed_form():
-    sc = spec(ego_speed_mps=30.0, cutter_rel_speed_mps=2.0, lat_speed_mps=2.0)
+    sc = spec(
+        ego_speed_mps=30.0, cutter_rel_speed_mps=2.0, lat_speed_mps=2.0, cutter_decel_mps2=7.0
+    )
     world = SceneWorld(sc)
     ego0 = world.start()
     plant = KinematicPlant(ego0)

@@ -238,7 +238,7 @@ class PlannerConfig:
     """
 
     mu: float = 0.75  # Table I, upsilon
-    reaction_time_s: float = 0.3
+    reaction_time_s: float = 0.75  # UN R157 reference reaction time (reference-facts)
     apf: APFParams = field(default_factory=APFParams)
     espp: EsppParams = field(default_factory=EsppParams)
     mpc: MPCParams = field(default_factory=lambda: MPCParams(q_psi=0.1))
@@ -302,7 +302,7 @@ class PlannerConfig:
         overrides: Mapping[str, float] | None = None,
         *,
         mu: float = 0.75,
-        reaction_time_s: float = 0.3,
+        reaction_time_s: float = 0.75,
     ) -> PlannerConfig:
         """The defaults with ``mu``, ``reaction_time_s`` and the named overrides."""
         return cls(mu=mu, reaction_time_s=reaction_time_s).with_overrides(overrides or {})

@@ -213,7 +213,7 @@ class ScriptedCutin(_Generator):
             y_target_m=w.ego_lane_y_m,
             speed0_mps=o.vx_mps,
             peak_lat_speed_mps=sc.lat_speed_mps,
-            decel_mps2=sc.cutter_decel_mps2,
+            decel_mps2=sc.cutter_decel_resolved_mps2,
             width_m=p.width_m,
             y_lane_edge_m=w.ego_lane_left_edge_m,
         )
@@ -293,7 +293,7 @@ class SumoCutin(_Generator):
             return
         from espp_traffic.sim.world import _libsumo
 
-        a = self.w.spec.scenario.cutter_decel_mps2
+        a = self.w.spec.scenario.cutter_decel_resolved_mps2
         v = max(0.0, self.v_brake0_mps - a * (t_next_s - self.t_brake_s))
         _libsumo().vehicle.setSpeed(CUTTER_ID, v)
 

@@ -101,7 +101,7 @@ TIME_TO_STOP = [4.0, 5.0, None, 6.0, 7.0, 8.0]
 
 
 def _row(i, planner, code):
-    scen = ScenarioParams(ego_speed_mps=SPEEDS[i], mu=MUS[i])
+    scen = ScenarioParams(ego_speed_mps=SPEEDS[i], mu=MUS[i], cutter_decel_mps2=7.0)
     rs = RunSpec(run_id=f"s{i:05d}-{planner}", planner=planner, seed=i, scenario=scen)
     fields = scenario_columns(rs)
     if code == "E":
@@ -121,7 +121,7 @@ def hand_built(tmp_path):
     spec = BatchSpec(
         name="hand",
         planners=PLANNERS,
-        scenario={"ego_speed_mps": [20, 30], "mu": [0.5, 0.6, 0.7]},
+        scenario={"ego_speed_mps": [20, 30], "mu": [0.5, 0.6, 0.7], "cutter_decel_mps2": 7.0},
     )
     open_results_dir(tmp_path, spec, 12)
     with RunsWriter(tmp_path) as w:

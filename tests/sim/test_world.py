@@ -171,7 +171,9 @@ def test_scripted_cutin_gap_and_peak_lateral_speed(open_world, rel_mps, gap_m) -
 
 
 def test_sumo_cutin_gap_peak_and_braking(open_world) -> None:
-    spec = make_spec(cutin="sumo", cutter_rel_speed_mps=2.0, lat_speed_mps=2.0)
+    spec = make_spec(
+        cutin="sumo", cutter_rel_speed_mps=2.0, lat_speed_mps=2.0, cutter_decel_mps2=7.0
+    )
     w = SumoWorld(spec, cutin_lead_s=0.8)
     open_world.append(w)
     ego = w.start()
@@ -279,7 +281,7 @@ def test_close_twice_and_a_stale_world(open_world, tmp_path) -> None:
 
 def test_collision_between_sumo_steps_is_still_reported(open_world) -> None:
     # stop at the first control step whose boxes overlap, as the loop does
-    w = SumoWorld(make_spec(gap_m=3.3), cutin_lead_s=0.5)
+    w = SumoWorld(make_spec(gap_m=3.3, cutter_decel_mps2=7.0), cutin_lead_s=0.5)
     open_world.append(w)
     ego = w.start()
     t = math.nan
