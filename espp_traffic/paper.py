@@ -77,6 +77,7 @@ def compare_with_paper(runs: pd.DataFrame) -> pd.DataFrame:
             if sel.empty:
                 continue
             r = sel.iloc[0]
+            text = {k: (r[k] if isinstance(r[k], str) else "") for k in ("collision_with", "error")}
             ok = r["status"] == "ok"
             ca = ok and not bool(r["collision"])
             ss = ok and bool(r["safe_stop"])
@@ -95,14 +96,14 @@ def compare_with_paper(runs: pd.DataFrame) -> pd.DataFrame:
                     "paper_ss": ss_p,
                     "verdict_matches_paper": (ca == ca_p) and (ss == ss_p),
                     "end_reason": r["end_reason"],
-                    "collision_with": r["collision_with"],
+                    "collision_with": text["collision_with"],
                     "max_abs_steer_rad": r["max_abs_steer_rad"],
                     "max_abs_heading_rad": r["max_abs_heading_rad"],
                     "max_abs_lat_accel_mps2": r["max_abs_lat_accel_mps2"],
                     "tyre_saturation_s": r["tyre_saturation_s"],
                     "stop_y_m": r["stop_y_m"],
                     "planner_step_p50_ms": r["planner_step_p50_ms"],
-                    "error": r["error"],
+                    "error": text["error"],
                 }
             )
     return pd.DataFrame(rows)
@@ -185,6 +186,7 @@ def plot_paths(results_dir: Path, runs: pd.DataFrame, out_dir: Path) -> list[Pat
         axes[-1].set_xlabel("x [m]")
         axes[0].legend(loc="upper right", fontsize=7, ncol=3)
         fig.tight_layout()
+        fig.subplots_adjust(left=0.08)
         path = out_dir / f"paths_{speed:.0f}mps.png"
         fig.savefig(path, dpi=110)
         plt.close(fig)
