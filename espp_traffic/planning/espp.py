@@ -373,7 +373,7 @@ class ClothoidQP:
                 l_a,
                 u_a,
                 verbose=False,
-                polishing=True,
+                polishing=False,  # _refine_active_set polishes exactly; OSQP would print
                 eps_abs=self._eps,
                 eps_rel=self._eps,
                 max_iter=self._max_iter,
