@@ -12,6 +12,7 @@ checks that document against these models.
 
 from __future__ import annotations
 
+import json
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -115,6 +116,7 @@ class RunResult(BaseModel):
     shoulder_width_m: float
     reaction_time_s: float
     time_limit_s: float
+    planner_params: str = "{}"  # the run's planner-parameter overrides, as a JSON object
     # status
     status: Status = "ok"
     error: str = ""
@@ -179,5 +181,6 @@ def scenario_columns(spec: RunSpec) -> dict[str, object]:
         seed=spec.seed,
         gap_m=gap,
         cutter_decel_mps2=sc.cutter_decel_resolved_mps2,
+        planner_params=json.dumps(sc.planner_params, sort_keys=True),
     )
     return fields
