@@ -71,6 +71,7 @@ import pandas as pd
 import plotly
 import plotly.offline
 
+from espp_traffic.batch.stats import CONTINUOUS_METRICS
 from espp_traffic.schema import RunResult, ScenarioParams
 
 ColumnKind = Literal["str", "int", "float", "bool"]
@@ -94,18 +95,7 @@ DISTRIBUTION_METRICS = (
 )
 
 #: Continuous metrics whose quantiles ``summary.csv`` carries.
-SUMMARY_METRICS = (
-    "time_to_stop_s",
-    "stop_y_m",
-    "max_abs_steer_rad",
-    "max_abs_lat_accel_mps2",
-    "tyre_saturation_s",
-    "min_ttc_s",
-    "min_distance_m",
-    "avg_curvature_1pm",
-    "response_time_s",
-    "planner_step_p50_ms",
-)
+SUMMARY_METRICS = CONTINUOUS_METRICS
 
 SUMMARY_KINDS: dict[str, ColumnKind] = {
     "planner": "str",

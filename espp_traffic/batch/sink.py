@@ -45,19 +45,6 @@ MANIFEST_KEYS = (
     "versions",
     "created_utc",
 )
-TRACE_COLUMNS = (
-    "t_s",
-    "vehicle_id",
-    "role",
-    "x_m",
-    "y_m",
-    "heading_rad",
-    "speed_mps",
-    "length_m",
-    "width_m",
-    "steer_rad",
-    "ay_mps2",
-)
 
 
 def runs_columns() -> list[str]:

@@ -21,7 +21,7 @@ import pytest
 from api_server import Server, sse_events, wait_for
 
 from espp_traffic.batch import expand, parse_spec, write_statistics
-from espp_traffic.batch.sink import TRACE_COLUMNS
+from espp_traffic.loop import TRACE_COLUMNS
 
 pytestmark = pytest.mark.service
 

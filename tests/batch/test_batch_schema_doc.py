@@ -11,9 +11,10 @@ import pytest
 from batch_fakes import fake_run
 
 from espp_traffic.batch.executor import run_batch
-from espp_traffic.batch.sink import MANIFEST_KEYS, TRACE_COLUMNS, runs_columns
+from espp_traffic.batch.sink import MANIFEST_KEYS, runs_columns
 from espp_traffic.batch.spec import BatchSpec
 from espp_traffic.batch.stats import COMPARISON_COLUMNS, SUMMARY_COLUMNS
+from espp_traffic.loop import TRACE_COLUMNS
 from espp_traffic.schema import RunResult
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "results-schema.md"
@@ -75,8 +76,3 @@ def test_manifest_and_traces_are_documented(batch_dir):
     assert docs["traces/RUN_ID.csv"] == list(TRACE_COLUMNS)
     trace = next((batch_dir / "traces").glob("*.csv"))
     assert header(trace) == list(TRACE_COLUMNS)
-
-
-def test_trace_columns_match_the_loop():
-    loop = pytest.importorskip("espp_traffic.loop")
-    assert tuple(loop.TRACE_COLUMNS) == TRACE_COLUMNS
