@@ -2,14 +2,16 @@
 # ranges of docs/reference-facts.md, the four planners on every sampled scenario
 # (common random numbers: each planner meets the same cut-in with the same seed).
 #
-# Size: n = 300 scenarios x 4 planners = 1200 runs; at about 3 s per run on
-# 2 workers that is about 30 minutes. Change sampling.n to resize the study.
+# Size: n = 1000 scenarios x 4 planners = 4000 runs; measured at about 175 runs
+# per minute on 2 workers, about 25 minutes. Change sampling.n to resize the study
+# (seeds derive from the scenario index, so a larger n keeps the smaller study's
+# scenarios as its first ones).
 name: traffic-study
 planners: [cpf_cs, apf_fb, apf_no_lr, espp_apf]
 seed: 2024
 sampling:
   method: lhs
-  n: 300
+  n: 1000
 scenario:
   backend: sumo
   network: paper
