@@ -298,8 +298,8 @@ def read_runs(path: Path) -> dict[str, list[Any]]:
     bad = sorted({s for s in cols["status"] if s not in ("ok", "error")})
     if bad:
         raise ValueError(f"{path}: column status: unknown value(s) {', '.join(bad)}")
-    seen: set[str] = set()
-    dupes = sorted({r for r in cols["run_id"] if r in seen or seen.add(r)})
+    counts = pd.Series(cols["run_id"]).value_counts()
+    dupes = sorted(counts[counts > 1].index)
     if dupes:
         raise ValueError(f"{path}: column run_id: duplicate value(s) {', '.join(dupes[:5])}")
     if any(p == "" for p in cols["planner"]):

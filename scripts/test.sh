@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Set up (if needed) and run the whole test suite: lint, then pytest.
+# Set up (if needed) and run the whole test suite: lint, format, types, then pytest.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
@@ -7,6 +7,7 @@ bash scripts/setup.sh
 bash scripts/install-browser.sh || echo "warning: Chromium not installed; browser tests will be skipped" >&2
 .venv/bin/ruff check .
 .venv/bin/ruff format --check .
+.venv/bin/mypy
 set +e
 .venv/bin/python -m pytest "$@"
 rc=$?

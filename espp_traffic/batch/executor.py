@@ -318,7 +318,7 @@ def _run_local(
                         break
                     slot.assign(pending.popleft(), spec.traces, limit)
             busy = [s for s in slots if s.task is not None]
-            tasks = [s.task for s in busy]
+            tasks = [s.task for s in busy if s.task is not None]
             if not busy:
                 return stopped
             timeout = 1.0
@@ -381,8 +381,12 @@ def _collect(
     if reason is None and not slot.proc.is_alive():
         slot.proc.join(timeout=2)
         reason = _describe_exit(slot.proc.exitcode)
-    overrun = slot.running and limit is not None
-    if reason is None and overrun and time.monotonic() - slot.started > limit + _KILL_GRACE_S:
+    if (
+        reason is None
+        and slot.running
+        and limit is not None
+        and time.monotonic() - slot.started > limit + _KILL_GRACE_S
+    ):
         reason = f"run exceeded the time limit of {limit:g} s; its worker process was stopped"
     if reason is None:
         return None
@@ -430,7 +434,7 @@ def _run_dask(
             owners[fut.key] = (index, rs)
             return fut
 
-        first = []
+        first: list[Any] = []
         while pending and len(first) < window:
             if should_stop is not None and should_stop():
                 stopped = True

@@ -157,13 +157,13 @@ def _scenario_domains() -> dict[str, FieldDomain]:
             low, high, low_open, high_open = -math.inf, math.inf, False, False
             for m in info.metadata:
                 if isinstance(m, annotated_types.Ge):
-                    low = float(m.ge)
+                    low = float(m.ge)  # type: ignore[arg-type]
                 elif isinstance(m, annotated_types.Gt):
-                    low, low_open = float(m.gt), True
+                    low, low_open = float(m.gt), True  # type: ignore[arg-type]
                 elif isinstance(m, annotated_types.Le):
-                    high = float(m.le)
+                    high = float(m.le)  # type: ignore[arg-type]
                 elif isinstance(m, annotated_types.Lt):
-                    high, high_open = float(m.lt), True
+                    high, high_open = float(m.lt), True  # type: ignore[arg-type]
             nullable = info.default is None
             domains[name] = FieldDomain(
                 name, "number", low, high, low_open, high_open, (), nullable

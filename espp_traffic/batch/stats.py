@@ -187,7 +187,7 @@ class _Bins:
         if self.edges is not None:
             values = pd.to_numeric(col, errors="coerce").to_numpy(dtype=float)
             idx = np.clip(np.searchsorted(self.edges, values, side="right") - 1, 0, N_BINS - 1)
-            out = []
+            out: list[tuple[str, float | None, float | None, pd.Series]] = []
             for b in range(len(self.edges) - 1):
                 lo, hi = float(self.edges[b]), float(self.edges[b + 1])
                 close = "]" if b == len(self.edges) - 2 else ")"
