@@ -27,14 +27,14 @@ Equations (``F_{x,f}, F_{y,f}`` in the front wheel frame)
 
 Slips: ``kappa = (R omega - v_xw) / v_d``, ``alpha = -atan(v_yw / v_d)`` with
 ``v_xw, v_yw`` the wheel-centre velocity in the wheel frame. Normal loads
-(longitudinal load transfer, brief): ``F_zf = m g l_r / L - m a_x h / L``,
+(longitudinal load transfer): ``F_zf = m g l_r / L - m a_x h / L``,
 ``F_zr = m g l_f / L + m a_x h / L`` with ``a_x`` the body-x acceleration of
 the CG. Because every tyre force is ``F_z`` times a function of the slips
 (no load sensitivity), the algebraic loop ``a_x -> F_z -> F_x -> a_x`` is
 solved exactly: ``a_x = (F_zf0 g_f + F_zr0 g_r) / (m + (m h / L)(g_f - g_r))``
 with ``g`` the body-x force per newton of load of each axle.
 
-Choices where the paper (and the brief) leave room, each tested:
+Choices where the paper leaves room, each tested:
 
 * Drive torque acts on the rear axle (the brake split is
   ``VehicleParams.brake_front_share``). No aerodynamic drag or rolling
@@ -342,7 +342,7 @@ def _core(
     gxr = mu * pxr
     k_lt = c.k_lt
     ax = (c.fzf0 * gxf + c.fzr0 * gxr) / (c.m + k_lt * (gxf - gxr))
-    fzf = c.fzf0 - k_lt * ax  # load transfer (brief): F_zf = m g l_r / L - m a_x h / L
+    fzf = c.fzf0 - k_lt * ax  # load transfer: F_zf = m g l_r / L - m a_x h / L
     fzr = c.fzr0 + k_lt * ax
     if fzf < 0.0:
         fzf = 0.0
