@@ -61,6 +61,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.add_argument("--out", metavar="FILE", help="write the table (Markdown) to FILE")
     p.add_argument("--plots", metavar="DIR", help="write one path plot per planner and speed")
+    p.add_argument(
+        "--results", metavar="DIR", help="keep the batch's results folder here (default: temp)"
+    )
     p.add_argument("--workers", type=int, default=None)
 
     p = sub.add_parser("run", help="one cut-in run in SUMO")

@@ -209,7 +209,8 @@ def run_paper_table(
 
 def cli_paper_table(args: argparse.Namespace) -> int:
     """``espp-traffic paper-table``."""
-    table, folder = run_paper_table(args.backend, workers=args.workers)
+    out_dir = Path(args.results) if args.results else None
+    table, folder = run_paper_table(args.backend, workers=args.workers, out_dir=out_dir)
     if args.plots:
         runs = pd.read_csv(folder / "runs.csv")
         for path in plot_paths(folder, runs, Path(args.plots)):
@@ -222,4 +223,5 @@ def cli_paper_table(args: argparse.Namespace) -> int:
         print(json.dumps(table.to_dict(orient="records"), indent=2, default=str))
     else:
         print(text)
+        print(f"results folder (runs.csv, summary.csv, traces/): {folder}")
     return 0
