@@ -2,8 +2,8 @@
 # ranges of docs/reference-facts.md, the four planners on every sampled scenario
 # (common random numbers: each planner meets the same cut-in with the same seed).
 #
-# Size: n = 1000 scenarios x 4 planners = 4000 runs; measured at about 175 runs
-# per minute on 2 workers, about 25 minutes. Change sampling.n to resize the study
+# Size: n = 1000 scenarios x 4 planners = 4000 runs; measured at 277 runs per
+# minute on 2 workers, 14.5 minutes (docs/results/traffic-study/README.md). Change sampling.n to resize the study
 # (seeds derive from the scenario index, so a larger n keeps the smaller study's
 # scenarios as its first ones).
 name: traffic-study
