@@ -64,7 +64,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import osqp
@@ -448,6 +448,12 @@ class EsppPath:
     x_sp_m: float
     stop_point: tuple[float, float]
     y_floor_m: float = -math.inf
+    _cos: float = field(init=False, repr=False, compare=False)
+    _sin: float = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_cos", math.cos(self.psi0_rad))
+        object.__setattr__(self, "_sin", math.sin(self.psi0_rad))
 
     def poly(self, r: float) -> float:
         """``f_c(r)`` of Eq. (10) without the floor."""
@@ -468,17 +474,17 @@ class EsppPath:
         return 6.0 * self.coeffs[3] * r + 2.0 * self.coeffs[2]
 
     def to_vehicle(self, x_m: float, y_m: float) -> tuple[float, float]:
-        c, s = math.cos(self.psi0_rad), math.sin(self.psi0_rad)
+        c, s = self._cos, self._sin
         dx, dy = x_m - self.x0_m, y_m - self.y0_m
         return c * dx + s * dy, -s * dx + c * dy
 
     def to_road(self, x_v: float, y_v: float) -> tuple[float, float]:
-        c, s = math.cos(self.psi0_rad), math.sin(self.psi0_rad)
+        c, s = self._cos, self._sin
         return self.x0_m + c * x_v - s * y_v, self.y0_m + s * x_v + c * y_v
 
     def rotate_grad(self, gx_v: float, gy_v: float) -> tuple[float, float]:
         """Vehicle-frame gradient to the road frame."""
-        c, s = math.cos(self.psi0_rad), math.sin(self.psi0_rad)
+        c, s = self._cos, self._sin
         return c * gx_v - s * gy_v, s * gx_v + c * gy_v
 
 
@@ -510,8 +516,13 @@ class EsppWallTerm:
 
     def value_grad(self, x: float, y: float) -> tuple[float, float, float]:
         xv, yv = self.path.to_vehicle(x, y)
-        g = yv - self.path.f(xv) + self.side * self.half_width_m
-        dg_dx = -self.path.df(xv)
+        return self.at_vehicle(xv, yv, self.path.f(xv), self.path.df(xv))
+
+    def at_vehicle(self, xv: float, yv: float, f: float, df: float) -> tuple[float, float, float]:
+        """:meth:`value_grad` from the vehicle-frame point and ``f``, ``df`` there
+        (shared by both walls when they are evaluated together)."""
+        g = yv - f + self.side * self.half_width_m
+        dg_dx = -df
         if self.side > 0:
             e = math.exp(-self.b_w * g)
             u = self.a_e * (1.0 - e) ** 2  # Eq. (19)
@@ -561,21 +572,27 @@ def espp_waypoints(
     :func:`~espp_traffic.planning.apf.apf_waypoints`.
     Returns waypoint ``x``, ``y`` and step headings (road frame).
     """
-    walls = [
-        EsppWallTerm(path, +1, params.a_e, params.b_w_per_m, params.corridor_half_width_m),
-        EsppWallTerm(path, -1, params.a_e, params.b_w_per_m, params.corridor_half_width_m),
-    ]
-    field = PotentialField([*base_terms, *walls])
+    right = EsppWallTerm(path, +1, params.a_e, params.b_w_per_m, params.corridor_half_width_m)
+    left = EsppWallTerm(path, -1, params.a_e, params.b_w_per_m, params.corridor_half_width_m)
+    base = PotentialField(base_terms)
     xs = np.empty(n)
     ys = np.empty(n)
     ps = np.empty(n)
     x, y = x0_m, y0_m
     prev = psi0_rad
     for k in range(n):
-        xv, _ = path.to_vehicle(x, y)
+        xv, yv = path.to_vehicle(x, y)
         xt_v = min(xv + lookahead_m, path.x_sp_m)
         xt, yt = path.to_road(xt_v, path.f(xt_v))
-        _, gx, gy = field.value_grad(x, y)
+        # the base field, then the two walls (Eq. 19-20) at the same curve point
+        _, gx, gy = base.value_grad(x, y)
+        fv, dfv = path.f(xv), path.df(xv)
+        _, wx, wy = right.at_vehicle(xv, yv, fv, dfv)
+        gx += wx
+        gy += wy
+        _, wx, wy = left.at_vehicle(xv, yv, fv, dfv)
+        gx += wx
+        gy += wy
         fx = -(gx + params.xi * (x - xt))  # Eq. (21) gradient
         fy = -(gy + params.xi * (y - yt))
         psi = math.atan2(fy, max(fx, 0.0))

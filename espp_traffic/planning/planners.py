@@ -299,9 +299,6 @@ class PotentialFieldPlanner:
         road_terms: list[FieldTerm] = [self._lane, self._upper]
         if not drop_lower:
             road_terms.append(self._lower)
-        field = PotentialField([*road_terms, *obs_terms, target])
-        wp = apf_waypoints(field, ego.x_m, ego.y_m, n, step, cfg.apf.psi_max_rad)
-
         d_brake = braking_distance_m(
             v,
             mu=cfg.mu,
@@ -309,29 +306,38 @@ class PotentialFieldPlanner:
             buildup_s=cfg.espp.brake_buildup_s,
             abs_efficiency=cfg.espp.abs_efficiency,
         )
-        trig = evaluate_trigger(
-            x_m=ego.x_m,
-            y_m=ego.y_m,
-            psi_ref_rad=wp.psi_ref0_rad,
-            waypoints_y_m=wp.y_m,
-            y_lower_m=road.y_lower_m,
-            gate_edge_m=self._gate_edge,
-            d_brake_m=d_brake,
-        )
         qp_status, qp_iter = "", 0
-        if var.can_trigger and not self._triggered and trig.triggered:
-            self._triggered = True  # latched
-            self._trigger_t = t_s
-            if var.espp:
-                qp_status, qp_iter = self._build_path(ego, wp.x_m, wp.y_m, obstacles, d_brake)
-            if var.remove_lower_edge or var.espp:
-                field = PotentialField([self._lane, self._upper, *obs_terms, target])
+        trig = None
+        wp = None
+        if self._triggered and var.espp and self._path is not None:
+            # Following the ESPP path: the APF chain is needed only to refit an
+            # infeasible path (the trigger is latched), so it is not computed otherwise.
+            if self._path_infeasible(obstacles):
+                self._refreshes += 1
+                field = PotentialField([*road_terms, *obs_terms, target])
                 wp = apf_waypoints(field, ego.x_m, ego.y_m, n, step, cfg.apf.psi_max_rad)
-        elif self._triggered and var.espp and self._path_infeasible(obstacles):
-            self._refreshes += 1
-            qp_status, qp_iter = self._build_path(ego, wp.x_m, wp.y_m, obstacles, d_brake)
+                qp_status, qp_iter = self._build_path(ego, wp.x_m, wp.y_m, obstacles, d_brake)
+        else:
+            field = PotentialField([*road_terms, *obs_terms, target])
+            wp = apf_waypoints(field, ego.x_m, ego.y_m, n, step, cfg.apf.psi_max_rad)
+            trig = evaluate_trigger(
+                x_m=ego.x_m,
+                y_m=ego.y_m,
+                psi_ref_rad=wp.psi_ref0_rad,
+                waypoints_y_m=wp.y_m,
+                y_lower_m=road.y_lower_m,
+                gate_edge_m=self._gate_edge,
+                d_brake_m=d_brake,
+            )
+            if var.can_trigger and not self._triggered and trig.triggered:
+                self._triggered = True  # latched
+                self._trigger_t = t_s
+                if var.espp:
+                    qp_status, qp_iter = self._build_path(ego, wp.x_m, wp.y_m, obstacles, d_brake)
+                if var.remove_lower_edge or var.espp:
+                    field = PotentialField([self._lane, self._upper, *obs_terms, target])
+                    wp = apf_waypoints(field, ego.x_m, ego.y_m, n, step, cfg.apf.psi_max_rad)
 
-        chain_x, chain_y = wp.x_m, wp.y_m
         if self._triggered and var.espp and self._path is not None:
             lookahead = max(v * cfg.espp.lookahead_s, cfg.espp.min_lookahead_m)
             chain_x, chain_y, _ = espp_waypoints(
@@ -345,6 +351,9 @@ class PotentialFieldPlanner:
                 lookahead_m=lookahead,
                 params=cfg.espp,
             )
+        else:
+            assert wp is not None  # computed above whenever no ESPP path is followed
+            chain_x, chain_y = wp.x_m, wp.y_m
 
         ref_y, ref_psi = smooth_references(
             ego.x_m,
@@ -384,10 +393,10 @@ class PotentialFieldPlanner:
             triggered=self._triggered,
             trigger_time_s=self._trigger_t,
             braking=braking,
-            gate_open=trig.gate_open,
-            d_e2r_m=trig.d_e2r_m,
+            gate_open=trig.gate_open if trig else False,
+            d_e2r_m=trig.d_e2r_m if trig else math.inf,
             d_brake_m=d_brake,
-            psi_ref_rad=wp.psi_ref0_rad,
+            psi_ref_rad=wp.psi_ref0_rad if wp else math.nan,
             breach_point=self._bp,
             stop_point=path.stop_point if path else None,
             stop_status=self._stop_status,
