@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from types import SimpleNamespace
 
+import numpy as np
 import pytest
 from planning_scenes import cutting_in_obstacle, ego_at
 
@@ -17,8 +18,8 @@ from espp_traffic.planning import (
     register_planner,
 )
 from espp_traffic.planning import registry as reg
-from espp_traffic.planning.espp import stop_band_m
-from espp_traffic.types import Command, Longitudinal
+from espp_traffic.planning.espp import REGION_S2, REGION_S3, classify_regions, stop_band_m
+from espp_traffic.types import Command, Longitudinal, ObstacleState
 
 BUILTINS = ["apf_fb", "apf_no_lr", "cpf_cs", "espp_apf"]
 
@@ -175,3 +176,43 @@ def test_d_brake_in_the_record_is_the_lyubenov_distance(road, sedan) -> None:
     a = 0.9 * 0.75 * 9.81
     assert p.last_record.d_brake_m == pytest.approx(30.0 * (0.3 + 0.1) + 900.0 / (2 * a))
     assert math.isinf(p.last_record.d_e2r_m) or p.last_record.d_e2r_m > 0
+
+
+def test_espp_apf_refits_its_path_when_the_stop_point_becomes_infeasible(road, sedan) -> None:
+    """A second car appears heading for the stop point: the path is refitted once, the
+    new stop point lies outside that car's motion sector and shadow (S2, S3), and
+    steps that only follow the path record no APF reference heading."""
+    p = _planner("espp_apf", road, sedan)
+    cutter = cutting_in_obstacle(x_m=10.0)
+    p.step(0.0, ego_at(), [cutter])
+    first = p.last_record
+    assert first.triggered and first.stop_point is not None and first.path_refreshes == 0
+
+    p.step(0.01, ego_at(0.01, x_m=0.3), [cutting_in_obstacle(x_m=10.3)])
+    following = p.last_record
+    assert following.stop_point == first.stop_point and following.path_refreshes == 0
+    assert math.isnan(following.psi_ref_rad) and following.qp_status == ""
+
+    x_sp, y_sp = first.stop_point
+    # heading along the road (psi_o <= 0 defines regions), 3 m short of the stop point:
+    # the stop point is inside its sector of radius N_p V T_s = 20 * 25 * 0.01 = 5 m
+    intruder = ObstacleState(
+        vehicle_id="intruder",
+        x_m=x_sp - 3.0,
+        y_m=y_sp,
+        heading_rad=0.0,
+        speed_mps=25.0,
+        accel_mps2=0.0,
+        length_m=4.8,
+        width_m=1.6,
+    )
+    obstacles = [cutting_in_obstacle(x_m=10.6), intruder]
+    p.step(0.02, ego_at(0.02, x_m=0.6), obstacles)
+    refit = p.last_record
+    assert refit.path_refreshes == 1 and refit.qp_status == "solved"
+    assert refit.stop_point is not None and refit.stop_point != first.stop_point
+    sectors = p._sectors(obstacles)
+    region = classify_regions(
+        np.array([refit.stop_point[0]]), np.array([refit.stop_point[1]]), sectors
+    )
+    assert region[0] not in (REGION_S2, REGION_S3)
