@@ -5,8 +5,8 @@ so both move the cutter along the same curve.
 
 The cutter drives straight in its own lane at ``v0``; at the trigger it moves
 laterally by ``dy`` with a sinusoidal lateral speed (the ALKS cut-in
-convention, reference-facts: "max lateral velocity ... sinusoidal lane
-change")::
+convention: ASAM OSC-ALKS cut-in scenario 4.4, "max lateral velocity
+0.5-3.0 m/s, sinusoidal lane change")::
 
     v_lat(t) = v_peak * sin(pi * t / T),   T = pi * |dy| / (2 * v_peak)
 

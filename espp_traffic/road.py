@@ -5,7 +5,7 @@ Paper Sec. III: lanes are stacked upwards from the lower road boundary
 the emergency stopping lane (ESL, the hard shoulder) lies below ``Y_l`` down to
 ``Y_esl < 0``. The paper's road is two 4 m lanes (``Y_u = 8``, divider
 ``Y_c = 4``); it gives no shoulder width, so the default is 3.5 m, the upper end
-of a real hard shoulder (paper-notes, "Frames and road").
+of a real hard shoulder (2.5-3.5 m).
 
 The SUMO layer builds a :class:`Road` from a network file
 (``espp_traffic.sim.network``) so that planner and simulation share one source

@@ -1,5 +1,5 @@
 # A traffic-level study of aggressive cut-ins in SUMO: Latin hypercube over the
-# ranges of docs/reference-facts.md, the four planners on every sampled scenario
+# public ranges cited beside each parameter, the four planners on every sampled scenario
 # (common random numbers: each planner meets the same cut-in with the same seed).
 #
 # Size: n = 1000 scenarios x 4 planners = 4000 runs; measured at 277 runs per

@@ -25,7 +25,8 @@ Low speed (the paper is silent). The matrices divide by ``V`` and the
 sideslip and yaw-rate modes decay at rates :math:`k_\beta = (C_f + C_r)/(mV)`
 and :math:`k_r = (C_f l_f^2 + C_r l_r^2)/(I_z V)` (about ``204 / V`` 1/s for
 the sedan), so forward Euler loses accuracy once :math:`T_s \max(k_\beta,
-k_r)` nears 1 and is unstable beyond 2 (reference-facts, "Numerics"). This
+k_r)` nears 1 and is unstable beyond 2 (backward Euler stays stable at any
+speed: Ge et al., IEEE IV 2021). This
 module therefore uses the printed forward-Euler matrices while
 :math:`T_s \max(k_\beta, k_r) \le` ``MPCParams.forward_euler_max_decay``
 (0.5 by default: about 4 m/s for the sedan) and switches to backward Euler

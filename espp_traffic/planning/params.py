@@ -238,7 +238,7 @@ class PlannerConfig:
     """
 
     mu: float = 0.75  # Table I, upsilon
-    reaction_time_s: float = 0.75  # UN R157 reference reaction time (reference-facts)
+    reaction_time_s: float = 0.75  # UN R157 careful-driver reaction time
     apf: APFParams = field(default_factory=APFParams)
     espp: EsppParams = field(default_factory=EsppParams)
     mpc: MPCParams = field(default_factory=lambda: MPCParams(q_psi=0.1))

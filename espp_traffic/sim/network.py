@@ -6,7 +6,7 @@ and a ``<name>.netccfg`` naming them) and the built ``<name>.net.xml``:
 
 * ``paper``: the paper's road (Sec. VI-A), two 4 m travel lanes and a 3.5 m
   hard shoulder (the paper gives no shoulder width; 3.5 m is the upper end of a
-  real one, paper-notes "Frames and road"), straight, 4 km.
+  real one, 2.5-3.5 m), straight, 4 km.
 * ``freeway3``: three 3.75 m travel lanes and a 3 m shoulder, straight, 4 km.
 
 Every network is one straight edge ``road`` along SUMO's ``+x`` axis whose lane

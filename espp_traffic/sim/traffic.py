@@ -7,8 +7,8 @@ safe speed. Drivers' desired speeds are ``speedFactor`` times the lane speed,
 drawn per vehicle from a normal distribution centred on the ego's speed, so
 the traffic flows with the ego. :class:`TrafficParams` holds the drivers'
 car-following and lane-change parameters; :meth:`TrafficParams.aggressive`
-gives short headways and pushy, impatient lane changers (reference-facts:
-lcPushy, lcImpatience and lcSigma can even cause side collisions).
+gives short headways and pushy, impatient lane changers (SUMO's sublane
+documentation: lcPushy, lcImpatience and lcSigma can even cause side collisions).
 
 The ego and the cutter get their own types, sized from their vehicle classes
 (:func:`espp_traffic.vehicle.params.vehicle_params`). The cutter's type carries
@@ -38,7 +38,7 @@ class TrafficParams:
     """Driver parameters of the background traffic (SUMO vType attributes).
 
     Defaults are SUMO's own (Krauss model, ``sigma`` 0.5, ``tau`` 1 s, minimum
-    gap 2.5 m, lane-change defaults from reference-facts), except the desired
+    gap 2.5 m, SUMO's SL2015 lane-change defaults), except the desired
     speed, which is centred on the ego's speed.
 
     Parameters
@@ -50,7 +50,7 @@ class TrafficParams:
         Krauss desired time headway, standstill gap and driver imperfection.
     accel_mps2, decel_mps2, emergency_decel_mps2
         Comfortable acceleration and deceleration, and the emergency limit
-        (SUMO defaults 2.6, 4.5, 9.0; reference-facts "SUMO vType defaults").
+        (SUMO's vType defaults 2.6, 4.5, 9.0).
     lc_assertive, lc_cooperative, lc_speed_gain, lc_impatience, lc_pushy, lc_sigma
         SL2015 lane-change parameters.
     vehicle_length_m, vehicle_width_m

@@ -17,7 +17,7 @@ the measured costs; in short:
   period (10 ms). At every SUMO step boundary (``sumo_step_s``, a whole
   multiple of the control period) the ego's pose from the vehicle model is
   pushed with ``moveToXY`` (keepRoute 6: exact position, lane permissions
-  ignored so the ego may enter the shoulder; reference-facts "SUMO") and its
+  ignored so the ego may enter the shoulder; TraCI ``vehicle.moveToXY``) and its
   speed with ``setSpeed``, then SUMO steps, so the traffic behind reacts.
 * **Perception** (:meth:`SumoWorld.obstacles`): every vehicle whose centre lies
   within ``sensor_range_m`` of the ego's CG. Between SUMO steps the scripted
@@ -66,7 +66,7 @@ from espp_traffic.world import CutinInfo, WorldError
 EGO_ID = "ego"
 CUTTER_ID = "cutter"
 # moveToXY keepRoute bits: 2 = exact x/y (may leave the lanes), 4 = ignore lane
-# permissions (the shoulder forbids passenger cars); reference-facts "SUMO"
+# permissions (the shoulder forbids passenger cars); TraCI vehicle.moveToXY
 KEEP_ROUTE_FREE_ANY_LANE = 2 | 4
 _EPS = 1e-9
 

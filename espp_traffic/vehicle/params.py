@@ -84,7 +84,7 @@ class VehicleParams:
     max_steer_rad: float = 0.5  # road-wheel angle limit of the actuator
     max_steer_rate_radps: float = 1.5  # = paper Table II Delta u_max / T_s
     brake_front_share: float = 0.7  # typical front/rear brake-force split
-    brake_buildup_s: float = 0.2  # reference-facts: brake build-up about 0.2 s
+    brake_buildup_s: float = 0.2  # typical brake build-up (accident-reconstruction practice)
     tyre_front: TyreParams = field(default_factory=TyreParams)
     # Rear B_y 12 instead of 10: the rear tyres carry less load per tyre and a
     # tyre's cornering stiffness per unit load falls with load (load
