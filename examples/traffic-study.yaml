@@ -3,9 +3,9 @@
 # (common random numbers: each planner meets the same cut-in with the same seed).
 #
 # Size: n = 1000 scenarios x 4 planners = 4000 runs; measured at 277 runs per
-# minute on 2 workers, 14.5 minutes (docs/results/traffic-study/README.md). Change sampling.n to resize the study
-# (seeds derive from the scenario index, so a larger n keeps the smaller study's
-# scenarios as its first ones).
+# minute on 2 workers, 14.5 minutes (docs/results/traffic-study/README.md).
+# Change sampling.n to resize the study (seeds derive from the scenario index, so
+# a larger n keeps the smaller study's scenarios as its first ones).
 name: traffic-study
 planners: [cpf_cs, apf_fb, apf_no_lr, espp_apf]
 seed: 2024

@@ -51,7 +51,7 @@ from espp_traffic.schema import ScenarioParams
 Scalar = float | int | str | bool | None
 TracePolicy = Literal["none", "all", "failures"]
 
-#: folder holding the named presets (``paper``, ``traffic-study``)
+#: folder holding the named presets (``paper``, ``traffic-study``, ``lane-change-study``)
 PRESETS_DIR = Path(__file__).resolve().parents[2] / "examples"
 
 _CATEGORIES: dict[str, tuple[str, ...]] = {

@@ -192,6 +192,18 @@ def test_presets():
         "vehicle",
     ]
 
+    # the lane-change study is the traffic study with SUMO making the cut-in on the
+    # three-lane freeway: same planners, seed, sampling method and ranges
+    lc = load_spec("lane-change-study")
+    assert (lc.scenario["network"], lc.scenario["cutin"]) == ("freeway3", "sumo")
+    same = {k: v for k, v in study.scenario.items() if k not in ("network", "cutin")}
+    assert {k: v for k, v in lc.scenario.items() if k not in ("network", "cutin")} == same
+    assert (lc.planners, lc.seed, lc.sampling.method) == (
+        study.planners,
+        study.seed,
+        study.sampling.method,
+    )
+
 
 def test_swept_ignores_single_valued_lists():
     s = make(scenario={"mu": [0.5], "vehicle": ["sedan", "sedan"], "ego_speed_mps": [20, 30]})

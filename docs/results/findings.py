@@ -1,9 +1,11 @@
-"""The cross-tabulations quoted in this folder's README, recomputed from runs.csv.
+"""The cross-tabulations quoted in a study's README, recomputed from its runs.csv.
 
-    python docs/results/traffic-study/findings.py [RESULTS_DIR]
+    python docs/results/findings.py docs/results/traffic-study
+    python docs/results/findings.py docs/results/lane-change-study
 
-RESULTS_DIR defaults to this folder. Rates carry 95 % Wilson intervals (the same
-function as summary.csv).
+Rates carry 95 % Wilson intervals (the same function as summary.csv). With the
+study's ``traces/`` folder present (a full results folder, not the committed
+copy), it also measures how far the ego's body went beyond the shoulder.
 """
 
 from __future__ import annotations
@@ -137,4 +139,6 @@ def main(out_dir: Path) -> None:
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parent)
+    if len(sys.argv) != 2:
+        sys.exit("usage: python docs/results/findings.py RESULTS_DIR")
+    main(Path(sys.argv[1]))

@@ -1,0 +1,36 @@
+# The traffic study's cut-ins made by SUMO's own lane-change model instead of the
+# exact scripted profile, on the three-lane freeway (3 x 3.75 m lanes, 3 m shoulder):
+# the cutter is asked for the lane change by changeSublane with its vType's maximum
+# lateral speed set to lat_speed_mps and SUMO's safety checks off, then brakes at
+# cutter_decel_mps2 from its crossing (docs/sumo.md, "Cut-ins"). Same ranges, seed
+# and sampling as traffic-study.yaml, so the two studies can be set side by side.
+#
+# Size: n = 500 scenarios x 4 planners = 2000 runs, about 10 minutes on 2 workers.
+name: lane-change-study
+planners: [cpf_cs, apf_fb, apf_no_lr, espp_apf]
+seed: 2024
+sampling:
+  method: lhs
+  n: 500
+scenario:
+  backend: sumo
+  network: freeway3
+  cutin: sumo               # SUMO's sublane lane-change model does the manoeuvre
+  # ego speed: the paper's 20-35 m/s
+  ego_speed_mps: {dist: uniform, low: 20.0, high: 35.0}
+  # peak lateral speed of the cutter: UN R157 / OSC-ALKS cut-in, 0.5-3.0 m/s
+  lat_speed_mps: {dist: uniform, low: 0.5, high: 3.0}
+  # ego front to cutter rear: from 2 m to two sedan lengths (2 x 4.8 m);
+  # naturalistic accepted gaps are mostly under 10 m (Waymo Open Motion study)
+  gap_m: {dist: uniform, low: 2.0, high: 9.6}
+  # cutter braking once in the ego lane: up to 0.8 g, the dry-asphalt friction
+  # limit (7.85 m/s^2); R157's careful driver brakes at 7.59 m/s^2
+  cutter_decel_mps2: {dist: uniform, low: 2.0, high: 7.8}
+  # road friction: wet (0.45-0.55) to dry (0.7-0.8) asphalt
+  mu: {dist: uniform, low: 0.45, high: 0.8}
+  # background traffic per travel lane, free flow to dense
+  traffic_vph: {dist: uniform, low: 0.0, high: 1800.0}
+  # all five ego vehicle classes (the paper's CarSim classes)
+  vehicle: [sedan, suv, van, pickup, truck]
+traces: failures
+time_limit_s: 600
