@@ -1,5 +1,6 @@
 # The traffic study's cut-ins made by SUMO's own lane-change model instead of the
-# exact scripted profile, on the three-lane freeway (3 x 3.75 m lanes, 3 m shoulder):
+# exact scripted profile, on the three-lane freeway (3 x 3.75 m lanes; its shoulder
+# built at the scenario's shoulder_width_m, 3.5 m as in the traffic study):
 # the cutter is asked for the lane change by changeSublane with its vType's maximum
 # lateral speed set to lat_speed_mps and SUMO's safety checks off, then brakes at
 # cutter_decel_mps2 from its crossing (docs/sumo.md, "Cut-ins"). Same ranges, seed

@@ -75,10 +75,28 @@ def main(out_dir: Path) -> None:
             f"  {planner}: collision {rate(group['collision'])}, "
             f"safe stop {rate(group['safe_stop'])}, "
             f"left pavement {rate(group['left_pavement'])}, "
-            f"spun (|heading| > 90 deg) {rate(group['max_abs_heading_rad'] > np.pi / 2)}"
+            f"spun (|heading| > 90 deg) {rate(group['max_abs_heading_rad'] > np.pi / 2)}, "
+            f"emergency before the cut-in began {rate(group['trigger_time_s'] < 0.0)}"
         )
 
-    espp = ok[ok["planner"] == "espp_apf"]
+    early = ok.groupby("scenario_index")["trigger_time_s"].min() < 0.0
+    clean = ok
+    if early.any():
+        clean = ok[~ok["scenario_index"].isin(early[early].index)]
+        n_clean = clean["scenario_index"].nunique()
+        print(
+            f"\nper planner, on the {n_clean} scenarios where no planner's emergency began early:"
+        )
+        for planner, group in clean.groupby("planner", sort=False):
+            print(
+                f"  {planner}: collision {rate(group['collision'])}, "
+                f"safe stop {rate(group['safe_stop'])}"
+            )
+
+    espp_all = ok[ok["planner"] == "espp_apf"]
+    espp = clean[clean["planner"] == "espp_apf"]
+    if early.any():
+        print("\n(espp_apf below: the scenarios without an early emergency, except by vehicle)")
     hits = espp[espp["collision"]]
     print("\nespp_apf collisions: with", hits["collision_with"].value_counts().to_dict())
     print(
@@ -131,10 +149,11 @@ def main(out_dir: Path) -> None:
     by_bins(espp, "ego_speed_mps", [20.0, 25.0, 30.0, 35.0], "espp_apf")
     by_bins(espp, "traffic_vph", [0.0, 600.0, 1200.0, 1800.0], "espp_apf")
     print("\nespp_apf by vehicle:")
-    for vehicle, group in espp.groupby("vehicle"):
+    for vehicle, group in espp_all.groupby("vehicle"):
         print(
             f"  {vehicle}: collision {rate(group['collision'])}, "
-            f"safe stop {rate(group['safe_stop'])}"
+            f"safe stop {rate(group['safe_stop'])}, "
+            f"emergency before the cut-in began {rate(group['trigger_time_s'] < 0.0)}"
         )
 
 
