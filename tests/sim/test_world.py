@@ -309,3 +309,35 @@ def test_freeway3_with_a_narrow_shoulder_and_a_sumo_cutin(open_world) -> None:
     info = w.cutin()
     assert info.cross_time_s is not None
     assert _cutter(w.obstacles(4.5)).y_m == pytest.approx(w.road.lane_centres_m[1], abs=0.05)
+
+
+def test_aggressive_traffic_reaches_sumo(open_world) -> None:
+    """The aggressive driver preset is what SUMO's traffic vType carries (read back
+    through libsumo), and an out-of-range driver parameter is refused by name."""
+    import libsumo
+
+    from espp_traffic.sim.traffic import TRAFFIC_TYPE, TrafficParams
+
+    wild = TrafficParams.aggressive()
+    w = SumoWorld(make_spec(seed=3, traffic_vph=1500.0), traffic=wild)
+    open_world.append(w)
+    w.start()
+    vt = libsumo.vehicletype
+    assert vt.getTau(TRAFFIC_TYPE) == pytest.approx(wild.tau_s)
+    assert vt.getMinGap(TRAFFIC_TYPE) == pytest.approx(wild.min_gap_m)
+    assert vt.getImperfection(TRAFFIC_TYPE) == pytest.approx(wild.sigma)
+    veh = libsumo.vehicle
+    drivers = [v for v in veh.getIDList() if veh.getTypeID(v) == TRAFFIC_TYPE]
+    assert drivers
+    for key, value in [
+        ("lcPushy", wild.lc_pushy),
+        ("lcImpatience", wild.lc_impatience),
+        ("lcAssertive", wild.lc_assertive),
+        ("lcCooperative", wild.lc_cooperative),
+        ("lcSigma", wild.lc_sigma),
+    ]:
+        got = float(veh.getParameter(drivers[0], f"laneChangeModel.{key}"))
+        assert got == pytest.approx(value), key
+    assert wild.tau_s < TrafficParams().tau_s and wild.lc_pushy > TrafficParams().lc_pushy
+    with pytest.raises(ValueError, match=r"lc_pushy: 2\.0 is outside \[0\.0, 1\.0\]"):
+        TrafficParams(lc_pushy=2.0)
