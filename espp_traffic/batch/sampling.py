@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from espp_traffic.batch.spec import (
-    _PLANNER_PARAM_DOMAIN,
+    PLANNER_PARAM_DOMAIN,
     SCENARIO_DOMAINS,
     BatchSpec,
     Choice,
@@ -77,7 +77,7 @@ def _dimensions(spec: BatchSpec) -> list[tuple[str, str, Entry, FieldDomain]]:
         if name in spec.scenario
     ]
     dims += [
-        ("planner_params", name, spec.planner_params[name], _PLANNER_PARAM_DOMAIN)
+        ("planner_params", name, spec.planner_params[name], PLANNER_PARAM_DOMAIN)
         for name in sorted(spec.planner_params)
     ]
     return dims

@@ -172,7 +172,7 @@ def _scenario_domains() -> dict[str, FieldDomain]:
 
 
 SCENARIO_DOMAINS: dict[str, FieldDomain] = _scenario_domains()
-_PLANNER_PARAM_DOMAIN = FieldDomain("planner parameter", "number")
+PLANNER_PARAM_DOMAIN = FieldDomain("planner parameter", "number")
 
 
 # --------------------------------------------------------------------------- values
@@ -354,7 +354,7 @@ class BatchSpec(_Strict):
             if not isinstance(key, str) or not key:
                 raise ValueError(f"{where}: parameter names must be non-empty strings")
             entry = _parse_entry(value, where)
-            _check_entry(entry, _PLANNER_PARAM_DOMAIN, where)
+            _check_entry(entry, PLANNER_PARAM_DOMAIN, where)
             out[key] = entry
         return out
 
@@ -440,15 +440,24 @@ def dump_spec(spec: BatchSpec, path: Path) -> None:
         path.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
 
 
+def _takes_several_values(entry: Entry | None) -> bool:
+    if isinstance(entry, Uniform | Normal):
+        return True
+    if isinstance(entry, Choice | list):
+        values: Sequence[Scalar] = entry.values if isinstance(entry, Choice) else entry
+        return len({json.dumps(v) for v in values}) > 1
+    return False
+
+
 def swept_parameters(spec: BatchSpec) -> list[str]:
     """Scenario parameters that take more than one value in the batch (field order)."""
-    out: list[str] = []
-    for name in SCENARIO_DOMAINS:
-        entry = spec.scenario.get(name)
-        if isinstance(entry, Uniform | Normal):
-            out.append(name)
-        elif isinstance(entry, Choice | list):
-            values: Sequence[Scalar] = entry.values if isinstance(entry, Choice) else entry
-            if len({json.dumps(v) for v in values}) > 1:
-                out.append(name)
-    return out
+    return [name for name in SCENARIO_DOMAINS if _takes_several_values(spec.scenario.get(name))]
+
+
+def swept_planner_parameters(spec: BatchSpec) -> list[str]:
+    """Planner parameters that take more than one value in the batch (sorted)."""
+    return [
+        name
+        for name in sorted(spec.planner_params)
+        if _takes_several_values(spec.planner_params[name])
+    ]

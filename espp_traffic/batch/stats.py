@@ -19,6 +19,8 @@ Choices made where no source fixes them
   equal-width intervals over the distribution's ``[low, high]``, the last one
   closed. Without a manifest, a numeric parameter with at most 10 distinct
   values is discrete, otherwise binned over its observed range.
+* A swept planner parameter (``planner_params`` in the spec) is binned the same
+  way, as the group ``planner_params.NAME``.
 """
 
 from __future__ import annotations
@@ -38,11 +40,21 @@ from espp_traffic.batch.sink import (
     RUNS_CSV,
     SUMMARY_CSV,
 )
-from espp_traffic.batch.spec import SCENARIO_DOMAINS, Normal, truncation
+from espp_traffic.batch.spec import (
+    PLANNER_PARAM_DOMAIN,
+    SCENARIO_DOMAINS,
+    BatchSpec,
+    Normal,
+    Uniform,
+    swept_planner_parameters,
+    truncation,
+)
 
 Z_95 = 1.959964
 N_BINS = 5
 QUANTILES = {"p05": 0.05, "p50": 0.50, "p95": 0.95}
+#: ``summary.csv`` group of a swept planner parameter: this prefix and its name
+PLANNER_PARAM_GROUP = "planner_params."
 OUTCOMES = ("collision", "safe_stop")
 CONTINUOUS_METRICS = (
     "time_to_stop_s",
@@ -180,7 +192,9 @@ class _Bins:
     def __init__(self, name: str, edges: np.ndarray | None) -> None:
         self.name = name
         self.edges = edges
-        self.numeric = name in SCENARIO_DOMAINS and SCENARIO_DOMAINS[name].kind == "number"
+        self.numeric = name.startswith(PLANNER_PARAM_GROUP) or (
+            name in SCENARIO_DOMAINS and SCENARIO_DOMAINS[name].kind == "number"
+        )
 
     def groups(self, df: pd.DataFrame) -> list[tuple[str, float | None, float | None, pd.Series]]:
         col = df[self.name]
@@ -215,16 +229,44 @@ def _bins_from_manifest(manifest: dict[str, Any]) -> list[_Bins]:
             low, high = truncation(Normal.model_validate(entry), SCENARIO_DOMAINS[name])
             edges = np.linspace(low, high, N_BINS + 1)
         out.append(_Bins(name, edges))
+    if "spec" not in manifest:
+        return out
+    spec = BatchSpec.model_validate(manifest["spec"])
+    for name in swept_planner_parameters(spec):
+        param = spec.planner_params[name]
+        edges = None
+        if isinstance(param, Uniform):
+            edges = np.linspace(param.low, param.high, N_BINS + 1)
+        elif isinstance(param, Normal):
+            edges = np.linspace(*truncation(param, PLANNER_PARAM_DOMAIN), N_BINS + 1)
+        out.append(_Bins(PLANNER_PARAM_GROUP + name, edges))
     return out
 
 
+def _with_planner_param_columns(runs: pd.DataFrame) -> pd.DataFrame:
+    """``runs`` with one numeric column ``planner_params.NAME`` per planner parameter
+    found in the JSON column ``planner_params``."""
+    parsed = [
+        json.loads(text) if isinstance(text, str) and text.strip() else {}
+        for text in runs["planner_params"]
+    ]
+    names = sorted({k for p in parsed for k in p})
+    extra = {
+        PLANNER_PARAM_GROUP + k: [float(p[k]) if k in p else math.nan for p in parsed]
+        for k in names
+    }
+    return runs.assign(**extra) if extra else runs
+
+
 def _bins_from_data(df: pd.DataFrame) -> list[_Bins]:
+    numeric = {n: d.kind == "number" for n, d in SCENARIO_DOMAINS.items()}
+    numeric |= {c: True for c in df.columns if c.startswith(PLANNER_PARAM_GROUP)}
     out = []
-    for name, domain in SCENARIO_DOMAINS.items():
+    for name, is_number in numeric.items():
         if name not in df or df[name].nunique() <= 1:
             continue
         edges = None
-        if domain.kind == "number":
+        if is_number:
             values = pd.to_numeric(df[name], errors="coerce").dropna()
             if values.nunique() > 10:
                 edges = np.linspace(values.min(), values.max(), N_BINS + 1)
@@ -320,7 +362,7 @@ def write_statistics(out_dir: str | Path) -> tuple[Path, Path]:
     out = Path(out_dir)
     if not (out / RUNS_CSV).is_file():
         raise ValueError(f"out: {out} has no {RUNS_CSV}")
-    runs = load_runs(out)
+    runs = _with_planner_param_columns(load_runs(out))
     manifest_path = out / MANIFEST_JSON
     if manifest_path.is_file():
         manifest = json.loads(manifest_path.read_text(encoding="utf-8"))

@@ -216,3 +216,57 @@ def test_statistics_without_manifest_infer_groups(tmp_path):
     summary = pd.read_csv(write_statistics(tmp_path)[0])
     assert list(dict.fromkeys(summary["planner"])) == ["espp_apf", "cpf_cs"]
     assert set(summary["group"]) == {"all", "ego_speed_mps", "mu"}
+
+
+def test_swept_planner_parameters_get_their_own_groups(tmp_path):
+    """A planner parameter swept by a list is binned by value, one drawn from a
+    distribution into five intervals; both also without the manifest."""
+    spec = BatchSpec(
+        name="params",
+        planners=["espp_apf"],
+        sampling={"method": "random", "n": 4},
+        planner_params={
+            "mpc.q_psi": [0.05, 0.1],
+            "apf.a_obs": {"dist": "uniform", "low": 100.0, "high": 200.0},
+            "reaction_time_s": 0.5,  # fixed: not a group
+        },
+    )
+    open_results_dir(tmp_path, spec, 4)
+    values = [(0.05, 100.0), (0.1, 119.9), (0.05, 150.0), (0.05, 200.0)]
+    with RunsWriter(tmp_path) as w:
+        for i, (q_psi, a_obs) in enumerate(values):
+            params = {"mpc.q_psi": q_psi, "apf.a_obs": a_obs, "reaction_time_s": 0.5}
+            rs = RunSpec(
+                run_id=f"s{i:05d}-espp_apf",
+                planner="espp_apf",
+                seed=i,
+                scenario=ScenarioParams(planner_params=params),
+            )
+            w.append(
+                RunResult(**scenario_columns(rs), collision=i == 1).model_dump()
+                | {"scenario_index": i}
+            )
+    summary = pd.read_csv(write_statistics(tmp_path)[0], keep_default_na=False)
+    q = summary[summary["group"] == "planner_params.mpc.q_psi"]
+    assert list(q["bin"]) == ["0.05", "0.1"]
+    assert list(q["n"]) == [3, 1] and list(q["collision_rate"]) == ["0.0", "1.0"]
+    a = summary[summary["group"] == "planner_params.apf.a_obs"]
+    assert list(a["bin"]) == [
+        "[100.0, 120.0)",
+        "[120.0, 140.0)",
+        "[140.0, 160.0)",
+        "[160.0, 180.0)",
+        "[180.0, 200.0]",
+    ]
+    assert list(a["n"]) == [2, 0, 1, 0, 1]
+    assert "planner_params.reaction_time_s" not in set(summary["group"])
+
+    (tmp_path / "manifest.json").unlink()
+    inferred = pd.read_csv(write_statistics(tmp_path)[0], keep_default_na=False)
+    assert list(inferred[inferred["group"] == "planner_params.mpc.q_psi"]["n"]) == [3, 1]
+    assert set(inferred[inferred["group"] == "planner_params.apf.a_obs"]["bin"]) == {
+        "100.0",
+        "119.9",
+        "150.0",
+        "200.0",
+    }
