@@ -44,11 +44,13 @@ from espp_traffic.batch.spec import (
     PLANNER_PARAM_DOMAIN,
     SCENARIO_DOMAINS,
     BatchSpec,
+    FieldDomain,
     Normal,
     Uniform,
     swept_planner_parameters,
     truncation,
 )
+from espp_traffic.schema import RunResult
 
 Z_95 = 1.959964
 N_BINS = 5
@@ -165,16 +167,22 @@ def _as_bool(series: pd.Series) -> pd.Series:
 
 
 def load_runs(out_dir: Path) -> pd.DataFrame:
-    """``runs.csv`` as a DataFrame (a half-written last line is ignored)."""
+    """``runs.csv`` as a DataFrame (a half-written last line is ignored), each column
+    typed as ``RunResult`` declares it: ``bool`` columns as booleans, numeric ones
+    (``float``, ``int``, optional or not, and ``scenario_index``) as numbers with
+    NaN where empty; strings and optional booleans stay text."""
     from espp_traffic.batch.sink import read_rows, runs_columns
 
     rows = read_rows(Path(out_dir))
     df = pd.DataFrame(rows, columns=runs_columns())
     df = df.drop_duplicates("run_id", keep="first")
-    for col in ("collision", "safe_stop"):
-        df[col] = _as_bool(df[col])
-    for col in (*CONTINUOUS_METRICS, "scenario_index"):
-        df[col] = pd.to_numeric(df[col], errors="coerce")
+    numeric = (float, int, float | None, int | None)
+    for col, info in RunResult.model_fields.items():
+        if info.annotation is bool:
+            df[col] = _as_bool(df[col])
+        elif info.annotation in numeric:
+            df[col] = pd.to_numeric(df[col], errors="coerce")
+    df["scenario_index"] = pd.to_numeric(df["scenario_index"], errors="coerce")
     return df
 
 
@@ -217,29 +225,27 @@ class _Bins:
         return [(str(v), None, None, col == v) for v in sorted(col.dropna().unique())]
 
 
+def _edges(entry: object, domain: FieldDomain) -> np.ndarray | None:
+    """``N_BINS`` equal intervals over a distribution's range; ``None`` for values."""
+    if isinstance(entry, Uniform):
+        return np.linspace(entry.low, entry.high, N_BINS + 1)
+    if isinstance(entry, Normal):
+        return np.linspace(*truncation(entry, domain), N_BINS + 1)
+    return None
+
+
 def _bins_from_manifest(manifest: dict[str, Any]) -> list[_Bins]:
-    scenario = manifest.get("spec", {}).get("scenario", {})
-    out = []
-    for name in manifest.get("swept", []):
-        entry = scenario.get(name)
-        edges = None
-        if isinstance(entry, dict) and entry.get("dist") == "uniform":
-            edges = np.linspace(float(entry["low"]), float(entry["high"]), N_BINS + 1)
-        elif isinstance(entry, dict) and entry.get("dist") == "normal":
-            low, high = truncation(Normal.model_validate(entry), SCENARIO_DOMAINS[name])
-            edges = np.linspace(low, high, N_BINS + 1)
-        out.append(_Bins(name, edges))
     if "spec" not in manifest:
-        return out
+        return [_Bins(name, None) for name in manifest.get("swept", [])]
     spec = BatchSpec.model_validate(manifest["spec"])
-    for name in swept_planner_parameters(spec):
-        param = spec.planner_params[name]
-        edges = None
-        if isinstance(param, Uniform):
-            edges = np.linspace(param.low, param.high, N_BINS + 1)
-        elif isinstance(param, Normal):
-            edges = np.linspace(*truncation(param, PLANNER_PARAM_DOMAIN), N_BINS + 1)
-        out.append(_Bins(PLANNER_PARAM_GROUP + name, edges))
+    out = [
+        _Bins(name, _edges(spec.scenario.get(name), SCENARIO_DOMAINS[name]))
+        for name in manifest.get("swept", [])
+    ]
+    out += [
+        _Bins(PLANNER_PARAM_GROUP + name, _edges(spec.planner_params[name], PLANNER_PARAM_DOMAIN))
+        for name in swept_planner_parameters(spec)
+    ]
     return out
 
 
