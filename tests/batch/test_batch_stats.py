@@ -174,6 +174,19 @@ def test_comparison_pairs_by_scenario(hand_built):
     assert stop["mcnemar_p"] == pytest.approx(0.25)  # 2 * (1/2)^3
 
 
+def _write_espp_runs(tmp_path, spec, scenarios, collided):
+    """A results folder for ``spec`` with one ``espp_apf`` row per scenario; only
+    scenario ``collided`` collides."""
+    open_results_dir(tmp_path, spec, len(scenarios))
+    with RunsWriter(tmp_path) as w:
+        for i, scenario in enumerate(scenarios):
+            rs = RunSpec(run_id=f"s{i:05d}-espp_apf", planner="espp_apf", seed=i, scenario=scenario)
+            w.append(
+                RunResult(**scenario_columns(rs), collision=i == collided).model_dump()
+                | {"scenario_index": i}
+            )
+
+
 def test_continuous_parameters_get_five_intervals(tmp_path):
     spec = BatchSpec(
         name="bins",
@@ -181,19 +194,8 @@ def test_continuous_parameters_get_five_intervals(tmp_path):
         sampling={"method": "lhs", "n": 4},
         scenario={"mu": {"dist": "uniform", "low": 0.45, "high": 0.8}},
     )
-    open_results_dir(tmp_path, spec, 4)
-    with RunsWriter(tmp_path) as w:
-        for i, mu in enumerate([0.45, 0.5199, 0.52, 0.8]):
-            rs = RunSpec(
-                run_id=f"s{i:05d}-espp_apf",
-                planner="espp_apf",
-                seed=i,
-                scenario=ScenarioParams(mu=mu),
-            )
-            w.append(
-                RunResult(**scenario_columns(rs), collision=i == 3).model_dump()
-                | {"scenario_index": i}
-            )
+    scenarios = [ScenarioParams(mu=mu) for mu in [0.45, 0.5199, 0.52, 0.8]]
+    _write_espp_runs(tmp_path, spec, scenarios, collided=3)
     summary = pd.read_csv(write_statistics(tmp_path)[0], keep_default_na=False)
     mu = summary[summary["group"] == "mu"]
     assert list(mu["bin"]) == [
@@ -231,21 +233,14 @@ def test_swept_planner_parameters_get_their_own_groups(tmp_path):
             "reaction_time_s": 0.5,  # fixed: not a group
         },
     )
-    open_results_dir(tmp_path, spec, 4)
     values = [(0.05, 100.0), (0.1, 119.9), (0.05, 150.0), (0.05, 200.0)]
-    with RunsWriter(tmp_path) as w:
-        for i, (q_psi, a_obs) in enumerate(values):
-            params = {"mpc.q_psi": q_psi, "apf.a_obs": a_obs, "reaction_time_s": 0.5}
-            rs = RunSpec(
-                run_id=f"s{i:05d}-espp_apf",
-                planner="espp_apf",
-                seed=i,
-                scenario=ScenarioParams(planner_params=params),
-            )
-            w.append(
-                RunResult(**scenario_columns(rs), collision=i == 1).model_dump()
-                | {"scenario_index": i}
-            )
+    scenarios = [
+        ScenarioParams(
+            planner_params={"mpc.q_psi": q_psi, "apf.a_obs": a_obs, "reaction_time_s": 0.5}
+        )
+        for q_psi, a_obs in values
+    ]
+    _write_espp_runs(tmp_path, spec, scenarios, collided=1)
     summary = pd.read_csv(write_statistics(tmp_path)[0], keep_default_na=False)
     q = summary[summary["group"] == "planner_params.mpc.q_psi"]
     assert list(q["bin"]) == ["0.05", "0.1"]
