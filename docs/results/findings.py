@@ -40,34 +40,24 @@ def by_bins(df: pd.DataFrame, column: str, edges: list[float], what: str) -> Non
         )
 
 
-def outer_edge_overshoot(trace: pd.DataFrame, runs: pd.DataFrame, run_id: str) -> float:
+def outer_edge_overshoot(trace: pd.DataFrame, shoulder_width_m: float) -> float:
     """How far (m) the ego's lowest body corner went below the shoulder's outer edge."""
-    shoulder = float(runs.loc[runs["run_id"] == run_id, "shoulder_width_m"].iloc[0])
     ego = trace[trace["role"] == "ego"]
     cos, sin = np.cos(ego["heading_rad"]), np.sin(ego["heading_rad"])
     lowest = ego["y_m"] - np.abs(sin) * ego["length_m"] / 2 - np.abs(cos) * ego["width_m"] / 2
-    return float(-shoulder - lowest.min())
+    return float(-shoulder_width_m - lowest.min())
 
 
 def main(out_dir: Path) -> None:
     runs = load_runs(out_dir)
-    for col in ("left_pavement", "espp_triggered"):
-        runs[col] = runs[col].astype(str).str.lower().isin(("true", "1", "1.0"))
-    for col in (
-        "ego_speed_mps",
-        "gap_m",
-        "lat_speed_mps",
-        "cutter_decel_mps2",
-        "mu",
-        "traffic_vph",
-        "trigger_time_s",
-        "shoulder_width_m",
-        "max_abs_heading_rad",
-        "impact_speed_mps",
-    ):
-        runs[col] = pd.to_numeric(runs[col], errors="coerce")
     ok = runs[runs["status"] == "ok"]
     print(f"{len(runs)} runs, {len(ok)} ok, {len(runs) - len(ok)} not ok")
+    e = ok[ok["planner"] == "espp_apf"]
+    print(
+        f"espp_apf runs: wall time median {e['wall_s'].median():.2f} s for "
+        f"{e['sim_time_s'].median():.2f} s simulated; cutter's peak lateral speed over the "
+        f"asked one, median {(ok['cutin_peak_lat_speed_mps'] / ok['lat_speed_mps']).median():.2f}"
+    )
 
     print("\nper planner:")
     for planner, group in ok.groupby("planner", sort=False):
@@ -111,7 +101,7 @@ def main(out_dir: Path) -> None:
 
     never = hits[~hits["espp_triggered"]]
     late = hits[hits["espp_triggered"]]
-    lead = pd.to_numeric(late["collision_time_s"], errors="coerce") - late["trigger_time_s"]
+    lead = late["collision_time_s"] - late["trigger_time_s"]
     print(
         f"  {len(never)} without an emergency trigger; {len(late)} after it, the contact "
         f"a median {lead.median():.2f} s after the trigger (triggered a median "
@@ -120,20 +110,29 @@ def main(out_dir: Path) -> None:
         " in the runs without collision)"
     )
     stopped = espp[~espp["collision"] & ~espp["safe_stop"] & (espp["end_reason"] == "standstill")]
-    stop_y = pd.to_numeric(stopped["stop_y_m"], errors="coerce")
     print(
-        f"  of {len(stopped)} standstills without safe stop: {int((stop_y >= 0).sum())} in the "
-        f"travel lanes (y >= 0), {int(stopped['left_pavement'].sum())} beyond the shoulder, "
+        f"  of {len(stopped)} standstills without safe stop: "
+        f"{int((stopped['stop_y_m'] >= 0).sum())} in the travel lanes (y >= 0), "
+        f"{int(stopped['left_pavement'].sum())} beyond the shoulder, "
         "the rest straddling the road edge"
+    )
+    over = stopped[stopped["left_pavement"]]
+    y = over["stop_y_m"]
+    print(
+        f"  the {len(over)} beyond the shoulder then stood at y median {y.median():.2f} m: "
+        f"{int((y <= -1.2).sum())} at y <= -1.2 m, {int(((y > -1.2) & (y < 0)).sum())} "
+        f"at -1.2 < y < 0, {int((y >= 0).sum())} at y >= 0; by vehicle "
+        f"{over['vehicle'].value_counts().to_dict()}"
     )
 
     traces = out_dir / "traces"
     if traces.is_dir():
         overshoot = []
-        for run_id in espp.loc[espp["left_pavement"], "run_id"]:
+        over = espp[espp["left_pavement"]]
+        for run_id, shoulder in zip(over["run_id"], over["shoulder_width_m"], strict=True):
             path = traces / f"{run_id}.csv"
             if path.exists():
-                overshoot.append(outer_edge_overshoot(pd.read_csv(path), runs, run_id))
+                overshoot.append(outer_edge_overshoot(pd.read_csv(path), shoulder))
         if overshoot:
             o = pd.Series(overshoot)
             print(

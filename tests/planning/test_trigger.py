@@ -6,12 +6,17 @@ import math
 
 import numpy as np
 import pytest
+from scipy.optimize import brentq
 
+from espp_traffic.planning.apf import EdgeTerm, LaneTerm, PotentialField
+from espp_traffic.planning.params import APFParams
 from espp_traffic.planning.trigger import (
     braking_distance_m,
     evaluate_trigger,
     lower_edge_intersection,
 )
+from espp_traffic.road import Road
+from espp_traffic.vehicle.params import vehicle_params
 
 
 def test_braking_distance_is_the_lyubenov_form() -> None:
@@ -66,3 +71,43 @@ def test_trigger_needs_an_open_gate_and_a_short_d_e2r() -> None:
     # the ego can stop before the edge: D_E2R >= D_brake, no trigger
     r = _eval(-2.0, 1.3, d_brake=1.0)
     assert r.gate_open and not r.triggered
+
+
+def _right_lane_valley_m(lane_width_m: float) -> float:
+    """Where Table I's lane-divider and edge terms balance in the right lane: the root
+    of their closed-form dU/dy (Eq. 1-2) between the edge and the first divider."""
+    a = APFParams()
+
+    def du_dy(y: float) -> float:
+        lane = -a.a_lane * (y - lane_width_m) / a.zeta_m**2
+        lane *= math.exp(-0.5 * ((y - lane_width_m) / a.zeta_m) ** 2)
+        return lane - a.eta / y**3  # lower edge at 0; the upper edge is lanes away
+
+    return brentq(du_dy, 0.5, lane_width_m - 0.1)
+
+
+@pytest.mark.parametrize(("lane_width_m", "valley_m"), [(4.0, 1.29), (3.75, 1.17)])
+def test_field_valley_and_the_wide_vehicle_gate(lane_width_m, valley_m) -> None:
+    """The numbers behind the trigger's known limit (docs/planners.md): the valley
+    height of the right lane, against the field itself and each class's gate line."""
+    y0 = _right_lane_valley_m(lane_width_m)
+    assert y0 == pytest.approx(valley_m, abs=0.005)
+    a = APFParams()
+    road = Road(lane_widths_m=(lane_width_m,) * 3, shoulder_width_m=3.5)
+    field = PotentialField(
+        [
+            LaneTerm(road.dividers_m, a.a_lane, a.zeta_m),
+            EdgeTerm(road.y_lower_m, +1, a.eta, a.edge_clamp_m),
+            EdgeTerm(road.y_upper_m, -1, a.eta, a.edge_clamp_m),
+        ]
+    )
+    # the full field (every divider, both edges) has its valley within 5 mm of it
+    y_field = brentq(lambda y: field.value_grad(0.0, y)[2], 0.5, lane_width_m - 0.1)
+    assert y_field == pytest.approx(y0, abs=0.005)
+    # gate line Y_l + l_w / 2: the truck's lies within 0.1 m of the 3.75 m lanes' valley,
+    # every other class's at least 0.15 m below any valley
+    truck = vehicle_params("truck").width_m / 2
+    assert truck == pytest.approx(1.10)
+    assert (y0 - truck < 0.1) == (lane_width_m == 3.75)
+    for name in ("sedan", "suv", "van", "pickup"):
+        assert y0 - vehicle_params(name).width_m / 2 >= 0.15
