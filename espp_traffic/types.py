@@ -44,6 +44,16 @@ class EgoState:
             return 0.0
         return math.atan2(self.vy_mps, self.vx_mps)
 
+    def world_velocity(self) -> tuple[float, float]:
+        """The CG's velocity in the road frame, ``R(psi) (vx, vy)``, m/s.
+
+        The one rotation from the body frame to the road frame: every closing
+        speed, impact speed and SUMO speed of the ego is taken from it, so they
+        all mean the same thing.
+        """
+        c, s = math.cos(self.heading_rad), math.sin(self.heading_rad)
+        return self.vx_mps * c - self.vy_mps * s, self.vx_mps * s + self.vy_mps * c
+
 
 @dataclass(frozen=True, slots=True)
 class ObstacleState:

@@ -36,6 +36,25 @@ class CutinInfo:
     peak_lat_speed_mps: float = 0.0
 
 
+@dataclass(frozen=True, slots=True)
+class ExternalCollision:
+    """A collision reported by the world's own engine (SUMO), not by the loop's check.
+
+    ``collider`` hit ``victim`` (SUMO's convention: the collider is usually the
+    follower); ``kind`` is the engine's own type (``"collision"``, ``"frontal"``,
+    ...), ``t_s`` the time since the takeover and ``lane`` where it happened.
+    """
+
+    collider: str
+    victim: str
+    kind: str = ""
+    t_s: float = float("nan")
+    lane: str = ""
+
+    def involves(self, vehicle_id: str) -> bool:
+        return vehicle_id in (self.collider, self.victim)
+
+
 class World(Protocol):
     """Everything around the ego: the road, the other vehicles, the clock."""
 
