@@ -15,6 +15,9 @@ from typing import Protocol
 from espp_traffic.road import Road
 from espp_traffic.types import EgoState, ObstacleState
 
+EGO_ID = "ego"  # the ego's vehicle id in every world, trace and SUMO run
+CUTTER_ID = "cutter"  # the staged cut-in vehicle's id (harness and SUMO)
+
 
 @dataclass(slots=True)
 class CutinInfo:
