@@ -79,8 +79,12 @@ class World(Protocol):
         """The cut-in's state and severity so far."""
         ...
 
-    def external_collisions(self) -> list[str]:
-        """Collisions the world's own engine reported (SUMO); empty if it has none."""
+    def external_collisions(self) -> list[ExternalCollision] | None:
+        """Collisions the world's own engine reported (SUMO) since the takeover.
+
+        None when the world has no engine of its own that checks collisions (the
+        plain-Python harness); an empty list when it has one and it saw none.
+        """
         ...
 
     def close(self) -> None:
