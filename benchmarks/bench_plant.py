@@ -22,7 +22,8 @@ import time
 from pathlib import Path
 
 from espp_traffic.types import Command, Longitudinal
-from espp_traffic.vehicle.model import PlantInput, VehicleModel
+from espp_traffic.vehicle.dynamics import PlantInput
+from espp_traffic.vehicle.model import VehicleModel
 from espp_traffic.vehicle.params import vehicle_params
 
 RESULTS = Path(__file__).parent / "results"

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from espp_traffic.vehicle.model import PlantInput, derivatives
+from espp_traffic.vehicle.dynamics import PlantInput, derivatives
 from espp_traffic.vehicle.params import vehicle_params
 
 # (vehicle, mu, state X..DELTA, input) covering the regimes of the model

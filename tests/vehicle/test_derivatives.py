@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from espp_traffic.vehicle.model import (
+from espp_traffic.vehicle.dynamics import (
     PlantInput,
     State,
     derivatives,

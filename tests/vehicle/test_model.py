@@ -9,14 +9,9 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 from espp_traffic.types import Command, EgoState, Longitudinal
-from espp_traffic.vehicle.model import (
-    MAX_SUBSTEP_S,
-    PlantInput,
-    State,
-    VehicleModel,
-    derivatives,
-    kinetic_energy_j,
-)
+from espp_traffic.vehicle.dynamics import PlantInput, State, derivatives, kinetic_energy_j
+from espp_traffic.vehicle.integrator import MAX_SUBSTEP_S
+from espp_traffic.vehicle.model import VehicleModel
 from espp_traffic.vehicle.params import G_MPS2, vehicle_params
 
 BRAKE = Command(0.0, Longitudinal.FULL_BRAKE)
@@ -302,3 +297,25 @@ def test_bad_arguments_name_the_field():
         model.advance(Command(0.0, Longitudinal.ACCEL, accel_mps2=math.inf), 0.01)
     with pytest.raises(ValueError, match="wheel_radius_m"):
         p.with_changes(wheel_radius_m=0.0)
+
+
+def test_abs_active_reports_any_substep_of_the_advance():
+    """One 10 ms advance equals ten 1 ms advances (same sub-steps, same controller
+    state), so its ``abs_active`` must be the OR of the ten single-sub-step flags,
+    including the advance in which the ABS lets go below its cut-off speed."""
+    p = vehicle_params("sedan")
+    whole = VehicleModel(p, 0.9, speed_mps=20.0)
+    single = VehicleModel(p, 0.9, speed_mps=20.0)
+    released_mid_advance = 0
+    for _ in range(400):
+        whole.advance(BRAKE, 0.01)
+        flags = []
+        for _ in range(10):
+            single.advance(BRAKE, 0.001)
+            flags.append(single.diagnostics.abs_active)
+        assert np.array_equal(whole.state_vector(), single.state_vector())
+        assert whole.diagnostics.abs_active == any(flags)
+        if any(flags) and not flags[-1]:
+            released_mid_advance += 1
+    assert released_mid_advance >= 1  # the case where the last sub-step alone is wrong
+    assert whole.state.speed_mps == 0.0
