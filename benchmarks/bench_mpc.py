@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import osqp
 
-from espp_traffic.control.mpc import LateralBounds, LateralMPC, MPCParams, discrete_lateral_model
+from espp_traffic.control import LateralBounds, LateralMPC, MPCParams, discrete_lateral_model
 from espp_traffic.vehicle.params import SEDAN
 
 RESULTS = Path(__file__).resolve().parent / "results"

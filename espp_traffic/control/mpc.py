@@ -1,44 +1,17 @@
 r"""Lateral model predictive controller (paper Sec. V, Eq. 22-30), solved with OSQP.
 
-The model
----------
-The 2-DOF linear bicycle of Eq. (22)-(23) with state
-:math:`x = [Y, \beta, \psi, \dot\psi]^T` and input the front road-wheel angle
-:math:`u = \delta_f`, discretised as printed in Eq. (24)-(25) (forward Euler,
-sampling time :math:`T_s`):
+Modules: :mod:`espp_traffic.control.lateral_model` (the prediction model,
+Eq. 22-25, and its step responses), :mod:`espp_traffic.control.qp_layout`
+(variables, row blocks and sparsity pattern of the QP, as a table), and this
+one (parameters, bounds and the controller that sets the QP up once and
+solves it every step). Below ``MPCParams.v_guard_mps`` no QP is solved at
+all: the steering is held and the result's status is ``"low_speed"``.
 
-.. math::
-
-    A = \begin{bmatrix}
-        1 & T_s V & T_s V & 0 \\
-        0 & 1 - T_s \frac{C_r + C_f}{m V} & 0 & T_s \frac{C_r l_r - C_f l_f}{m V^2} - T_s \\
-        0 & 0 & 1 & T_s \\
-        0 & T_s \frac{C_r l_r - C_f l_f}{I_z} & 0 & 1 - T_s \frac{C_r l_r^2 + C_f l_f^2}{I_z V}
-    \end{bmatrix},\qquad
-    B = \begin{bmatrix} 0 \\ T_s \frac{C_f}{m V} \\ 0 \\ T_s \frac{C_f l_f}{I_z} \end{bmatrix}.
-
-The first row is the paper's small-angle kinematics
-:math:`Y_{k+1} = Y_k + T_s V (\beta_k + \psi_k)`. ``A`` and ``B`` are rebuilt
-at every call from the current speed ``V``, which falls under braking.
-
-Low speed (the paper is silent). The matrices divide by ``V`` and the
-sideslip and yaw-rate modes decay at rates :math:`k_\beta = (C_f + C_r)/(mV)`
-and :math:`k_r = (C_f l_f^2 + C_r l_r^2)/(I_z V)` (about ``204 / V`` 1/s for
-the sedan), so forward Euler loses accuracy once :math:`T_s \max(k_\beta,
-k_r)` nears 1 and is unstable beyond 2 (backward Euler stays stable at any
-speed: Ge et al., IEEE IV 2021). This
-module therefore uses the printed forward-Euler matrices while
-:math:`T_s \max(k_\beta, k_r) \le` ``MPCParams.forward_euler_max_decay``
-(0.5 by default: about 4 m/s for the sedan) and switches to backward Euler
-below, :math:`A = (I - T_s A_c)^{-1}`, :math:`B = T_s A B_c`, whose
-eigenvalues lie inside the unit circle at any speed. Below
-``MPCParams.v_guard_mps`` no QP is solved at all: the steering is held and
-the result's status is ``"low_speed"``.
-
-Cornering stiffnesses are the axle values
-``VehicleParams.cornering_stiffness_n_per_rad(mu)`` (the Magic Formula slope
-at zero slip and static load) with the controller's ``mu``, so the model
-matches the plant's linearisation on that road.
+The sampling time is the control period, :data:`CONTROL_PERIOD_S` = 10 ms
+(Table II ``T_s``): the planners build their waypoints (Eq. 9) and references
+for MPC step ``k`` at ``k T_s``, so a planner's ``mpc.t_s`` must equal the
+period of the loop that runs it
+(:class:`~espp_traffic.planning.params.PlannerConfig` enforces it).
 
 The QP (Eq. 26, Eq. 30)
 -----------------------
@@ -111,8 +84,9 @@ Choices where the paper is silent:
   clipped to the bound before the QP, which would otherwise be infeasible.
 
 Solver use: the CSC patterns of ``P`` (upper triangle) and of the constraint
-matrix are built here with every structurally nonzero entry present
-(explicit zeros kept), ``setup`` runs once per controller, and every step
+matrix (:class:`~espp_traffic.control.qp_layout.QPLayout`) hold every
+structurally nonzero entry (explicit zeros kept), ``setup`` runs once per
+controller, and every step
 calls ``update(q=, l=, u=, Px=, Ax=)`` with values only and a warm-started
 ``solve``. Any status other than ``solved`` / ``solved inaccurate`` is a
 failure: the result has ``ok=False``, the OSQP status string and the
@@ -129,9 +103,17 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
+from espp_traffic.control.lateral_model import (
+    N_LATERAL_STATES,
+    LateralState,
+    discrete_lateral_model,
+    free_and_step_responses,
+)
+from espp_traffic.control.qp_layout import QPLayout
 from espp_traffic.vehicle.params import G_MPS2, VehicleParams
 
 __all__ = [
+    "CONTROL_PERIOD_S",
     "STATUS_INVALID_INPUT",
     "STATUS_LOW_SPEED",
     "LateralBounds",
@@ -145,9 +127,13 @@ STATUS_LOW_SPEED = "low_speed"
 STATUS_INVALID_INPUT = "invalid_input"
 _OK_STATUSES = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
 
+CONTROL_PERIOD_S = 0.01
+"""The control period ``T_s`` of the planner stack (Table II, 10 ms): the MPC's
+sampling time, and the period of the closed loop that runs a planner."""
+
 # Output channels bounded in (30f), in state order: Y, beta, psi, yaw rate.
-_N_X = 4
-_IY, _IBETA, _IPSI, _IR = 0, 1, 2, 3
+_N_X = N_LATERAL_STATES
+_IY, _IPSI, _IR = int(LateralState.Y), int(LateralState.PSI), int(LateralState.R)
 
 
 def _positive(name: str, value: float) -> None:
@@ -201,7 +187,7 @@ class MPCParams:
 
     n_p: int = 20  # Table II
     n_c: int = 5  # Table II
-    t_s: float = 0.01  # Table II, 10 ms
+    t_s: float = CONTROL_PERIOD_S  # Table II, 10 ms
     du_max_rad: float = 0.015  # Table II
     u_max_rad: float = 0.2  # Table II
     psi_max_rad: float = 0.4  # Table II
@@ -296,65 +282,6 @@ class MPCResult:
     y_pred_m: np.ndarray
 
 
-def discrete_lateral_model(
-    vehicle: VehicleParams,
-    speed_mps: float,
-    t_s: float,
-    *,
-    mu: float = 1.0,
-    forward_euler_max_decay: float = 0.5,
-) -> tuple[np.ndarray, np.ndarray, bool]:
-    """Discrete ``A``, ``B`` of the 2-DOF bicycle at speed ``V``.
-
-    Forward Euler as printed in Eq. (24)-(25) while
-    ``t_s * max(k_beta, k_r) <= forward_euler_max_decay`` with
-    ``k_beta = (C_f + C_r) / (m V)``, ``k_r = (C_f l_f^2 + C_r l_r^2) / (I_z V)``;
-    otherwise backward Euler ``A = (I - t_s A_c)^-1``, ``B = t_s A B_c`` of the
-    continuous model (Eq. 22-23 with the kinematics ``Y' = V (beta + psi)``,
-    ``psi' = r``).
-
-    Returns
-    -------
-    A : (4, 4) ndarray
-    B : (4,) ndarray
-    forward_euler : bool
-        Whether the printed forward-Euler matrices were used.
-    """
-    _positive("speed_mps", speed_mps)
-    cf, cr = vehicle.cornering_stiffness_n_per_rad(mu)
-    m, iz = vehicle.mass_kg, vehicle.yaw_inertia_kgm2
-    lf, lr = vehicle.lf_m, vehicle.lr_m
-    v = float(speed_mps)
-    k_beta = (cr + cf) / (m * v)
-    k_r = (cr * lr**2 + cf * lf**2) / (iz * v)
-    a_br = (cr * lr - cf * lf) / (m * v**2) - 1.0
-    a_rb = (cr * lr - cf * lf) / iz
-    b_beta = cf / (m * v)
-    b_r = cf * lf / iz
-    if t_s * max(k_beta, k_r) <= forward_euler_max_decay:
-        a = np.array(
-            [
-                [1.0, t_s * v, t_s * v, 0.0],  # Eq. (24): Y + T_s V beta + T_s V psi
-                [0.0, 1.0 - t_s * k_beta, 0.0, t_s * a_br],
-                [0.0, 0.0, 1.0, t_s],
-                [0.0, t_s * a_rb, 0.0, 1.0 - t_s * k_r],
-            ]
-        )
-        b = np.array([0.0, t_s * b_beta, 0.0, t_s * b_r])  # Eq. (24)
-        return a, b, True
-    a_c = np.array(
-        [
-            [0.0, v, v, 0.0],
-            [0.0, -k_beta, 0.0, a_br],
-            [0.0, 0.0, 0.0, 1.0],
-            [0.0, a_rb, 0.0, -k_r],
-        ]
-    )
-    b_c = np.array([0.0, b_beta, 0.0, b_r])
-    a = np.linalg.inv(np.eye(_N_X) - t_s * a_c)
-    return a, t_s * (a @ b_c), False
-
-
 class LateralMPC:
     """Lateral path-tracking MPC of the paper's Sec. V (Eq. 22-30).
 
@@ -397,20 +324,12 @@ class LateralMPC:
             p.lat_accel_max_mps2 if p.lat_accel_max_mps2 is not None else mu * G_MPS2
         )
 
-        # Theta[k, :, i] = S[k + 1 - i] (row k is prediction step k + 1; S[0] = 0).
-        kk, ii = np.meshgrid(np.arange(n_p), np.arange(n_c), indexing="ij")
-        self._toeplitz_idx = np.maximum(kk + 1 - ii, 0)
-        causal = (kk + 1 - ii) > 0  # (n_p, n_c): entries that can be nonzero
+        self._layout = lay = QPLayout(n_p, n_c)
+        self._m, self._n = lay.n_rows, lay.n_var
 
         # Square roots of the tracking weights on the tracked channels (Y, psi).
         self._sqrt_w = np.sqrt(np.array((p.q_y, p.q_psi)))
         self._tracked = np.array((_IY, _IPSI))
-        # Flat indices into S (n_p + 1, 4) and its tracked columns (n_p + 1, 2).
-        toep = self._toeplitz_idx
-        self._theta_y_idx = toep * _N_X + _IY  # (n_p, n_c)
-        self._theta_w_idx = (toep[:, None, :] * 2 + np.arange(2)[None, :, None]).reshape(
-            2 * n_p, n_c
-        )
         # Per-step output bounds in (step, state) order (Eq. 30f); Y_lo and the yaw-rate
         # bound are rewritten every step.
         beta_max, psi_max = self._beta_max_rad, p.psi_max_rad
@@ -419,45 +338,14 @@ class LateralMPC:
         self._lo_work = np.empty(_N_X * n_p)
         self._hi_work = np.empty(_N_X * n_p)
 
-        # Constraint rows: [du (n_c) | u (n_c) | eps (1) | out_lo (4 n_p) | out_hi (4 n_p)],
-        # output rows in (step, state) order.
-        n_out = _N_X * n_p
-        self._row_u = n_c
-        self._row_eps = 2 * n_c
-        self._row_lo = 2 * n_c + 1
-        self._row_hi = self._row_lo + n_out
-        self._m = self._row_hi + n_out
-        self._n = n_c + 1
+        # Every constraint-matrix entry is read from ``self._a_src_values`` through
+        # ``lay.a_src``: [S.ravel() (4 (n_p + 1)) | 1.0 | -1.0].
+        self._a_src_values = np.zeros(lay.n_src)
+        self._a_src_values[lay.src_one] = 1.0
+        self._a_src_values[lay.src_minus_one] = -1.0
+        self._a_src = lay.a_src
+        self._p_rows, self._p_cols = lay.p_rows, lay.p_cols
 
-        # Every constraint-matrix entry is read from ``self._a_src_values``:
-        # [S.ravel() (4 (n_p + 1)) | 1.0 | -1.0]; ``src`` maps entries to it.
-        n_s = _N_X * (n_p + 1)
-        one, minus_one = n_s, n_s + 1
-        self._a_src_values = np.zeros(n_s + 2)
-        self._a_src_values[one] = 1.0
-        self._a_src_values[minus_one] = -1.0
-        src = np.full((self._m, self._n), -1, dtype=np.int64)
-        src[:n_c, :n_c][np.eye(n_c, dtype=bool)] = one  # (30c)
-        src[self._row_u : self._row_u + n_c, :n_c][np.tril(np.ones((n_c, n_c), bool))] = one
-        src[self._row_eps, n_c] = one
-        # The slack softens the lateral-position rows only: Y + eps >= lo, Y - eps <= hi.
-        src[self._row_lo + _IY : self._row_hi : _N_X, n_c] = one
-        src[self._row_hi + _IY :: _N_X, n_c] = minus_one
-        # Structural pattern of Theta: every causal entry, explicit zeros kept.
-        s_index = self._toeplitz_idx[:, None, :] * _N_X + np.arange(_N_X)[None, :, None]
-        s_index = np.where(causal[:, None, :], s_index, -1).reshape(n_out, n_c)
-        src[self._row_lo : self._row_hi, :n_c] = s_index
-        src[self._row_hi :, :n_c] = s_index
-        mask = src >= 0
-        a_rows, a_cols, a_indptr = self._csc_pattern(mask)
-        self._a_rows, self._a_cols = a_rows, a_cols
-        self._a_src = src[a_rows, a_cols]
-
-        # P: upper triangle of the du block, plus the eps diagonal (explicit even if 0).
-        p_mask = np.zeros((self._n, self._n), dtype=bool)
-        p_mask[:n_c, :n_c] = np.triu(np.ones((n_c, n_c), dtype=bool))
-        p_mask[n_c, n_c] = True
-        self._p_rows, self._p_cols, p_indptr = self._csc_pattern(p_mask)
         self._p_dense = np.zeros((self._n, self._n))
         self._p_dense[n_c, n_c] = 2.0 * p.slack_quad_weight
         self._r_diag = 2.0 * p.r_du * np.eye(n_c)
@@ -465,12 +353,12 @@ class LateralMPC:
         self._q[n_c] = p.slack_weight
         self._l = np.full(self._m, -np.inf)
         self._u = np.full(self._m, np.inf)
-        self._l[self._row_eps] = 0.0
+        self._l[lay.row_eps] = 0.0
         self._l[:n_c] = -p.du_max_rad  # (30c)
         self._u[:n_c] = p.du_max_rad
-        self._u_lo_rows = slice(self._row_u, self._row_u + n_c)
-        self._lo_rows = slice(self._row_lo, self._row_hi)
-        self._hi_rows = slice(self._row_hi, self._m)
+        self._u_lo_rows = lay.u_rows
+        self._lo_rows = lay.lo_rows
+        self._hi_rows = lay.hi_rows
 
         # Set up once with the data of a representative step (the paper's 108 km/h,
         # at rest on the lane centre) so that OSQP's scaling fits the problem.
@@ -480,11 +368,12 @@ class LateralMPC:
             np.array((mid, 0.0, 0.0, 0.0)), 0.0, v_setup, np.full(n_p, mid), np.zeros(n_p), False
         )
         p_csc = sp.csc_matrix(
-            (self._p_dense[self._p_rows, self._p_cols], self._p_rows, p_indptr),
+            (self._p_dense[self._p_rows, self._p_cols], self._p_rows, lay.p_indptr),
             shape=(self._n, self._n),
         )
         a_csc = sp.csc_matrix(
-            (self._a_src_values[self._a_src], a_rows, a_indptr), shape=(self._m, self._n)
+            (self._a_src_values[self._a_src], lay.a_rows, lay.a_indptr),
+            shape=(self._m, self._n),
         )
         self._solver = osqp.OSQP()
         self._solver.setup(
@@ -502,13 +391,6 @@ class LateralMPC:
             verbose=False,
         )
 
-    @staticmethod
-    def _csc_pattern(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Row and column indices of ``mask``'s entries in CSC order, and ``indptr``."""
-        cols, rows = np.nonzero(mask.T)  # column-major: sorted by column, then row
-        indptr = np.concatenate(([0], np.cumsum(mask.sum(axis=0)))).astype(np.int64)
-        return rows, cols, indptr
-
     @property
     def beta_max_rad(self) -> float:
         """Sideslip bound in use."""
@@ -521,15 +403,10 @@ class LateralMPC:
     def predict(
         self, x0: np.ndarray, u_prev_rad: float, speed_mps: float
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Free response ``f`` (n_p, 4) under the held input and step responses ``S``.
+        """Free response ``f`` (n_p, 4) and step responses ``S`` (n_p + 1, 4) at ``speed_mps``.
 
-        ``S`` has shape (n_p + 1, 4) with ``S[0] = 0`` and
-        ``S[m] = sum_{l<m} A^l B``; ``f[k-1] = A^k x0 + S[k] u_prev``
-        (Eq. 30a with ``u`` held).
-
-        Both are the powers of the augmented matrix ``[[A, B], [0, 1]]``
-        applied to ``[x0; u_prev]`` and ``[0; 1]``, computed by doubling
-        (``ceil(log2 n_p)`` batched products instead of ``n_p`` steps).
+        The model of :func:`~espp_traffic.control.lateral_model.discrete_lateral_model`,
+        propagated by :func:`~espp_traffic.control.lateral_model.free_and_step_responses`.
         """
         a, b, _ = discrete_lateral_model(
             self.vehicle,
@@ -538,23 +415,7 @@ class LateralMPC:
             mu=self.mu,
             forward_euler_max_decay=self.params.forward_euler_max_decay,
         )
-        n_p = self.params.n_p
-        abar = np.zeros((_N_X + 1, _N_X + 1))
-        abar[:_N_X, :_N_X] = a
-        abar[:_N_X, _N_X] = b
-        abar[_N_X, _N_X] = 1.0
-        xi0 = np.zeros((_N_X + 1, 2))
-        xi0[:_N_X, 0] = x0
-        xi0[_N_X, 0] = u_prev_rad
-        xi0[_N_X, 1] = 1.0
-        traj = (abar @ xi0)[None]  # step 1
-        power = abar  # abar ** len(traj)
-        while traj.shape[0] < n_p:
-            traj = np.concatenate((traj, power @ traj))
-            power = power @ power
-        steps = np.zeros((n_p + 1, _N_X))
-        steps[1:] = traj[:n_p, :_N_X, 1]
-        return traj[:n_p, :_N_X, 0], steps
+        return free_and_step_responses(a, b, x0, u_prev_rad, self.params.n_p)
 
     def _hold(
         self, status: str, u_prev_rad: float, iterations: int, t0: float, y_pred: np.ndarray
@@ -680,7 +541,7 @@ class LateralMPC:
         free, steps = self.predict(x0, u_prev, speed_mps)
         # Weighted tracked rows of Theta, (2 n_p, n_c) in (step, channel) order.
         s_w = steps[:, self._tracked] * self._sqrt_w
-        theta_w = s_w.ravel().take(self._theta_w_idx)
+        theta_w = s_w.ravel().take(self._layout.theta_w_idx)
         err = free[:, self._tracked]
         err[:, 0] -= y_ref
         err[:, 1] -= psi_ref
@@ -709,5 +570,5 @@ class LateralMPC:
         hi_rel[_IY::_N_X] = hi[_IY::_N_X]
         np.subtract(lo_rel, free_flat, out=self._l[self._lo_rows])
         np.subtract(hi_rel, free_flat, out=self._u[self._hi_rows])
-        theta_y = steps_flat.take(self._theta_y_idx)
+        theta_y = steps_flat.take(self._layout.theta_y_idx)
         return free, theta_y

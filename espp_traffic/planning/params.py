@@ -14,7 +14,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 
-from espp_traffic.control.mpc import MPCParams
+from espp_traffic.control.mpc import CONTROL_PERIOD_S, MPCParams
 
 __all__ = ["APFParams", "EsppParams", "PlannerConfig"]
 
@@ -235,6 +235,10 @@ class PlannerConfig:
         3 s), because the heading error, the only damping term, is weighted a
         tenth of the position error; at 0.1 the same step settles in about
         1 s without overshoot. Set ``mpc.q_psi=0.001`` for Table II's value.
+        ``mpc.t_s`` must equal the control period
+        :data:`~espp_traffic.control.mpc.CONTROL_PERIOD_S` (0.01 s, Table II
+        ``T_s``): the waypoints of Eq. (9) and the MPC's references are spaced
+        one control period apart.
     """
 
     mu: float = 0.75  # Table I, upsilon
@@ -249,6 +253,11 @@ class PlannerConfig:
         for name, cls in (("apf", APFParams), ("espp", EsppParams), ("mpc", MPCParams)):
             if not isinstance(getattr(self, name), cls):
                 raise ValueError(f"{name}: must be a {cls.__name__}")
+        if self.mpc.t_s != CONTROL_PERIOD_S:
+            raise ValueError(
+                f"mpc.t_s: must equal the control period {CONTROL_PERIOD_S} s "
+                f"(Table II T_s), got {self.mpc.t_s!r}"
+            )
 
     @classmethod
     def allowed_names(cls) -> list[str]:

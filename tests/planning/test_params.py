@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from espp_traffic.control.mpc import MPCParams
+from espp_traffic.control.mpc import CONTROL_PERIOD_S, MPCParams
 from espp_traffic.planning.params import APFParams, EsppParams, PlannerConfig
 
 
@@ -64,3 +64,15 @@ def test_allowed_names_cover_every_field() -> None:
         for f in cls.__dataclass_fields__:
             assert f"{group}.{f}" in names
     assert "psi_max_rad" not in names and "a_obs" in names
+
+
+@pytest.mark.parametrize("t_s", [0.02, 0.005, 0.0100001])
+def test_mpc_sampling_time_must_be_the_control_period(t_s: float) -> None:
+    message = r"mpc\.t_s: must equal the control period 0\.01 s"
+    with pytest.raises(ValueError, match=message):
+        PlannerConfig(mpc=MPCParams(q_psi=0.1, t_s=t_s))
+    with pytest.raises(ValueError, match=message):
+        PlannerConfig().with_overrides({"mpc.t_s": t_s})
+    with pytest.raises(ValueError, match=message):
+        PlannerConfig.from_overrides({"t_s": t_s})
+    assert PlannerConfig().with_overrides({"mpc.t_s": 0.01}).mpc.t_s == CONTROL_PERIOD_S == 0.01
