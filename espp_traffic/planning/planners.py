@@ -1,18 +1,26 @@
-"""The four planners of the paper's evaluation (Sec. VI) behind one protocol.
+"""The four planners of the paper's evaluation (Sec. VI): one machinery, three strategies.
 
-``cpf_cs``
+Each planner is a :class:`PotentialFieldPlanner` with an obstacle field, a
+trigger policy and an emergency response (:mod:`espp_traffic.planning.strategies`):
+
+``cpf_cs`` = ``ConventionalField``, ``NeverTrigger``, ``FullBraking`` (never engaged)
     Conventional PF (one non-adaptive Gaussian per obstacle), constant speed,
     road field kept, never triggers.
-``apf_fb``
+``apf_fb`` = ``AdaptiveField``, ``BlindAlleyTrigger``, ``FullBraking``
     Adaptive PF; once the emergency is sensed (the trigger of Sec. IV-B) it
     brakes fully after the reaction time; road field and MPC bounds kept.
-``apf_no_lr``
+``apf_no_lr`` = ``AdaptiveField``, ``BlindAlleyTrigger``, ``ShoulderBraking``
     As ``apf_fb``, and once the emergency is sensed the lower road-edge field
     is removed and the MPC's lower bound moves to the shoulder (Eq. 30f).
-``espp_apf``
+``espp_apf`` = ``AdaptiveField``, ``BlindAlleyTrigger``, ``EsppStop``
     The full method: on the trigger, the emergency-stopping path of Sec. IV-C/D
     replaces the target field and the lower edge field, the MPC's lower bound
     moves to the shoulder, and the ego brakes fully after the reaction time.
+
+One step (:meth:`PotentialFieldPlanner.step`) is the paper's pipeline: the
+field and its waypoints (Eq. 1-9) with the trigger estimate (Sec. IV-B) in
+normal driving, the trigger policy, the emergency response once engaged, the
+MPC's references and the lateral MPC (Sec. V), the longitudinal command.
 
 Common to all: every control step the field's waypoints (Eq. 9, ``L = V T_s``
 so that waypoint ``k`` is the reference at MPC step ``k``) feed the lateral
@@ -29,11 +37,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
-
-import numpy as np
+from collections.abc import Callable, Sequence
 
 from espp_traffic.control.mpc import LateralBounds, LateralMPC
 from espp_traffic.planning.apf import (
@@ -42,104 +46,73 @@ from espp_traffic.planning.apf import (
     LaneTerm,
     PotentialField,
     TargetTerm,
+    Waypoints,
     apf_waypoints,
-    obstacle_gaussians,
     smooth_references,
     waypoint_step_m,
 )
-from espp_traffic.planning.espp import (
-    REGION_S2,
-    REGION_S3,
-    ClothoidQP,
-    EsppPath,
-    breach_point,
-    classify_regions,
-    coefficient_bounds,
-    espp_waypoints,
-    hybrid_waypoints,
-    intersection_point,
-    obstacle_sector,
-    select_stop_point,
-    stop_band_m,
-    to_vehicle_frame,
-)
+from espp_traffic.planning.espp import Sector, obstacle_sector
 from espp_traffic.planning.params import PlannerConfig
+from espp_traffic.planning.protocol import Planner, StepRecord
+from espp_traffic.planning.strategies import (
+    AdaptiveField,
+    BlindAlleyTrigger,
+    ConventionalField,
+    EmergencyResponse,
+    EsppStop,
+    FullBraking,
+    NeverTrigger,
+    ObstacleField,
+    Plan,
+    ShoulderBraking,
+    StepContext,
+    TriggerPolicy,
+)
 from espp_traffic.planning.trigger import braking_distance_m, evaluate_trigger
 from espp_traffic.road import Road
 from espp_traffic.types import Command, EgoState, Longitudinal, ObstacleState
 from espp_traffic.vehicle.params import VehicleParams
 
-__all__ = ["Planner", "PlannerVariant", "PotentialFieldPlanner", "StepRecord"]
-
-
-@dataclass(frozen=True, slots=True)
-class StepRecord:
-    """What one planner step decided, for traces and result rows.
-
-    ``qp_*`` refer to the ESPP path QP of Eq. (18) (``""`` / 0 when no path
-    was computed this step), ``mpc_*`` to the lateral MPC. ``compute_time_s``
-    is the wall time of the whole step.
-    """
-
-    t_s: float
-    triggered: bool = False
-    trigger_time_s: float | None = None
-    braking: bool = False
-    gate_open: bool = False
-    d_e2r_m: float = math.inf
-    d_brake_m: float = math.nan
-    psi_ref_rad: float = 0.0
-    breach_point: tuple[float, float] | None = None
-    stop_point: tuple[float, float] | None = None
-    stop_status: str = ""
-    path_coeffs: tuple[float, float, float, float] | None = None
-    path_refreshes: int = 0
-    qp_status: str = ""
-    qp_iterations: int = 0
-    mpc_status: str = ""
-    mpc_ok: bool = False
-    mpc_iterations: int = 0
-    emergency_bounds: bool = False
-    steer_rad: float = 0.0
-    longitudinal: Longitudinal = Longitudinal.HOLD_SPEED
-    y_ref_last_m: float = math.nan
-    compute_time_s: float = 0.0
-
-
-@runtime_checkable
-class Planner(Protocol):
-    """What the closed loop needs of a planner."""
-
-    def reset(self, road: Road, vehicle: VehicleParams, config: PlannerConfig) -> None: ...
-
-    def step(self, t_s: float, ego: EgoState, obstacles: Sequence[ObstacleState]) -> Command: ...
-
-    @property
-    def last_record(self) -> StepRecord | None: ...
-
-
-@dataclass(frozen=True, slots=True)
-class PlannerVariant:
-    """Switches that make one of the paper's planners out of the common machinery."""
-
-    name: str
-    adaptive: bool
-    can_trigger: bool
-    remove_lower_edge: bool
-    espp: bool
+__all__ = ["BUILTIN_PLANNERS", "PotentialFieldPlanner"]
 
 
 class PotentialFieldPlanner:
-    """A potential-field planner with the lateral MPC (see the module docstring)."""
+    """A potential-field planner with the lateral MPC (see the module docstring).
 
-    def __init__(self, variant: PlannerVariant) -> None:
-        self.variant = variant
+    Parameters
+    ----------
+    name
+        The planner's registry name.
+    obstacle_field, trigger, response
+        The strategies (:mod:`espp_traffic.planning.strategies`); ``response``
+        keeps per-run state, so each planner needs its own.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        obstacle_field: ObstacleField,
+        trigger: TriggerPolicy,
+        response: EmergencyResponse,
+    ) -> None:
+        self.name = name
+        self.obstacle_field = obstacle_field
+        self.trigger = trigger
+        self.response = response
         self._record: StepRecord | None = None
         self._ready = False
 
     @property
     def last_record(self) -> StepRecord | None:
         return self._record
+
+    @property
+    def lane_term(self) -> LaneTerm:
+        return self._lane
+
+    @property
+    def upper_edge_term(self) -> EdgeTerm:
+        return self._upper
 
     # ------------------------------------------------------------------ reset
     def reset(self, road: Road, vehicle: VehicleParams, config: PlannerConfig) -> None:
@@ -153,41 +126,27 @@ class PotentialFieldPlanner:
             y_upper_m=road.y_upper_m - half_w,
         )
         self.mpc = LateralMPC(config.mpc, vehicle, bounds, mu=config.mu)
-        self.qp = ClothoidQP()
         apf = config.apf
         self._lane = LaneTerm(road.dividers_m, apf.a_lane, apf.zeta_m)
         self._lower = EdgeTerm(road.y_lower_m, +1, apf.eta, apf.edge_clamp_m)
         self._upper = EdgeTerm(road.y_upper_m, -1, apf.eta, apf.edge_clamp_m)
         offset = config.espp.trigger_edge_offset_m
         self._gate_edge = road.y_lower_m + (half_w if offset is None else offset)
-        self._triggered = False
+        self.response.reset()
         self._trigger_t: float | None = None
-        self._path: EsppPath | None = None
-        self._stop_status = ""
-        self._bp: tuple[float, float] | None = None
-        self._refreshes = 0
         self._u_prev: float | None = None
         self._v_hold: float | None = None
         self._y_target: float | None = None
         self._record = None
         self._ready = True
 
-    # ------------------------------------------------------------------ helpers
+    # ------------------------------------------------------------------ machinery
     def _target_lane_y(self, y_m: float) -> float:
         centres = self.road.lane_centres_m
         return min(centres, key=lambda c: abs(c - y_m))
 
-    def _obstacle_terms(self, obstacles: Sequence[ObstacleState], ego_v: float) -> list[FieldTerm]:
-        terms: list[FieldTerm] = []
-        for o in obstacles:
-            terms.extend(
-                obstacle_gaussians(
-                    o, self.config.apf, ego_speed_mps=ego_v, adaptive=self.variant.adaptive
-                )
-            )
-        return terms
-
-    def _sectors(self, obstacles: Sequence[ObstacleState]) -> list:
+    def obstacle_sectors(self, obstacles: Sequence[ObstacleState]) -> list[Sector]:
+        """Eq. (13) sectors of the obstacles that define regions (``psi_o <= 0``)."""
         mp = self.config.mpc
         return [
             obstacle_sector(
@@ -197,76 +156,62 @@ class PotentialFieldPlanner:
             if o.heading_rad <= 0.0
         ]
 
-    def _build_path(
-        self,
-        ego: EgoState,
-        wp_x: np.ndarray,
-        wp_y: np.ndarray,
-        obstacles: Sequence[ObstacleState],
-        d_brake: float,
-    ) -> tuple[str, int]:
-        """Algorithms 1 and 2 from the current state; sets ``self._path``."""
-        road, cfg = self.road, self.config
-        if ego.y_m > road.y_lower_m:
-            p_bp, n_before = breach_point(wp_x, wp_y, road.y_lower_m)
-        else:
-            p_bp, n_before = (ego.x_m, ego.y_m), 0
-        self._bp = p_bp
-        sp_res = select_stop_point(
-            ego_xy_m=(ego.x_m, ego.y_m),
-            p_bp=p_bp,
-            d_brake_m=d_brake,
-            y_lower_m=road.y_lower_m,
-            y_esl_m=road.y_esl_m,
-            vehicle_width_m=self.vehicle.width_m,
-            sectors=self._sectors(obstacles),
-            params=cfg.espp,
+    def _context(self, ego: EgoState, obstacles: Sequence[ObstacleState]) -> StepContext:
+        cfg = self.config
+        v = ego.speed_mps
+        assert self._y_target is not None  # set on the first step
+        terms: list[FieldTerm] = []
+        for o in obstacles:
+            terms.extend(self.obstacle_field.terms(o, cfg.apf, v))
+        return StepContext(
+            ego=ego,
+            obstacles=obstacles,
+            obstacle_terms=terms,
+            target=TargetTerm(
+                ego.x_m + cfg.apf.target_ahead_m, self._y_target, cfg.apf.target_gain
+            ),
+            n=cfg.mpc.n_p,
+            step_m=waypoint_step_m(v, cfg.mpc.t_s, cfg.apf.min_step_m),
+            d_brake_m=braking_distance_m(
+                v,
+                mu=cfg.mu,
+                reaction_time_s=cfg.reaction_time_s,
+                buildup_s=cfg.espp.brake_buildup_s,
+                abs_efficiency=cfg.espp.abs_efficiency,
+            ),
         )
-        self._stop_status = sp_res.status
-        if sp_res.point is None:
-            self._path = None
-            return "", 0
-        p_sp = sp_res.point
-        p_ip = intersection_point(p_bp, p_sp, ego.heading_rad, cfg.espp)
-        pts_x, pts_y, w = hybrid_waypoints(
-            wp_x[:n_before], wp_y[:n_before], p_bp, p_ip, p_sp, cfg.espp
-        )
-        xv, yv = to_vehicle_frame(pts_x, pts_y, ego.x_m, ego.y_m, ego.heading_rad)  # Eq. (12)
-        lo, hi = coefficient_bounds(ego.speed_mps, cfg.mu, self.vehicle, cfg.espp)
-        fit = self.qp.solve(xv, yv, w, lo, hi)  # Eq. (18)
-        if not fit.ok:
-            self._path = None
-            self._stop_status = "qp_failed"
-            return fit.status, fit.iterations
-        x_sp_v = float(xv[-1])
-        c = fit.coeffs
-        self._path = EsppPath(
-            ego.x_m,
-            ego.y_m,
-            ego.heading_rad,
-            (float(c[0]), float(c[1]), float(c[2]), float(c[3])),
-            x_sp_v,
-            p_sp,
-            y_floor_m=stop_band_m(
-                road.y_lower_m, road.y_esl_m, self.vehicle.width_m, cfg.espp.stop_margin_m
-            )[0]
-            - ego.y_m,
-        )
-        return fit.status, fit.iterations
 
-    def _path_infeasible(self, obstacles: Sequence[ObstacleState]) -> bool:
-        if self._path is None:
-            return False
-        x_sp, y_sp = self._path.stop_point
-        region = classify_regions(np.array([x_sp]), np.array([y_sp]), self._sectors(obstacles))
-        return bool(region[0] in (REGION_S2, REGION_S3))
+    def apf_waypoints(self, ctx: StepContext, *, lower_edge: bool) -> Waypoints:
+        """Eq. (9) on the field of Eq. (1)-(8), with or without the lower road edge."""
+        road_terms: list[FieldTerm] = [self._lane, self._upper]
+        if lower_edge:
+            road_terms.append(self._lower)
+        field = PotentialField([*road_terms, *ctx.obstacle_terms, ctx.target])
+        ego = ctx.ego
+        return apf_waypoints(
+            field, ego.x_m, ego.y_m, ctx.n, ctx.step_m, self.config.apf.psi_max_rad
+        )
+
+    def apf_plan(self, ctx: StepContext, *, lower_edge: bool) -> Plan:
+        """The APF waypoints as the chain, and the trigger estimate on them (Sec. IV-B)."""
+        wp = self.apf_waypoints(ctx, lower_edge=lower_edge)
+        estimate = evaluate_trigger(
+            x_m=ctx.ego.x_m,
+            y_m=ctx.ego.y_m,
+            psi_ref_rad=wp.psi_ref0_rad,
+            waypoints_y_m=wp.y_m,
+            y_lower_m=self.road.y_lower_m,
+            gate_edge_m=self._gate_edge,
+            d_brake_m=ctx.d_brake_m,
+        )
+        return Plan(wp.x_m, wp.y_m, wp, estimate)
 
     # ------------------------------------------------------------------ step
     def step(self, t_s: float, ego: EgoState, obstacles: Sequence[ObstacleState]) -> Command:
         if not self._ready:
             raise RuntimeError("reset() must be called before step()")
         c0 = time.perf_counter()
-        cfg, road, var = self.config, self.road, self.variant
+        cfg = self.config
         if self._u_prev is None:
             self._u_prev = ego.steer_rad
         if self._v_hold is None:
@@ -274,97 +219,32 @@ class PotentialFieldPlanner:
         if self._y_target is None:
             self._y_target = self._target_lane_y(ego.y_m)
         v = ego.speed_mps
-
         if v < cfg.espp.standstill_speed_mps:
-            cmd = Command(self._u_prev, Longitudinal.FULL_BRAKE)
-            self._record = StepRecord(
-                t_s=t_s,
-                triggered=self._triggered,
-                trigger_time_s=self._trigger_t,
-                braking=True,
-                stop_point=self._path.stop_point if self._path else None,
-                stop_status=self._stop_status,
-                mpc_status="standstill",
-                steer_rad=cmd.steer_rad,
-                longitudinal=cmd.longitudinal,
-                compute_time_s=time.perf_counter() - c0,
-            )
-            return cmd
+            return self._hold_at_standstill(t_s, c0)
 
-        n = cfg.mpc.n_p
-        step = waypoint_step_m(v, cfg.mpc.t_s, cfg.apf.min_step_m)
-        obs_terms = self._obstacle_terms(obstacles, v)
-        target = TargetTerm(ego.x_m + cfg.apf.target_ahead_m, self._y_target, cfg.apf.target_gain)
-        drop_lower = self._triggered and (var.remove_lower_edge or var.espp)
-        road_terms: list[FieldTerm] = [self._lane, self._upper]
-        if not drop_lower:
-            road_terms.append(self._lower)
-        d_brake = braking_distance_m(
-            v,
-            mu=cfg.mu,
-            reaction_time_s=cfg.reaction_time_s,
-            buildup_s=cfg.espp.brake_buildup_s,
-            abs_efficiency=cfg.espp.abs_efficiency,
-        )
-        qp_status, qp_iter = "", 0
-        trig = None
-        wp = None
-        if self._triggered and var.espp and self._path is not None:
-            # Following the ESPP path: the APF chain is needed only to refit an
-            # infeasible path (the trigger is latched), so it is not computed otherwise.
-            if self._path_infeasible(obstacles):
-                self._refreshes += 1
-                field = PotentialField([*road_terms, *obs_terms, target])
-                wp = apf_waypoints(field, ego.x_m, ego.y_m, n, step, cfg.apf.psi_max_rad)
-                qp_status, qp_iter = self._build_path(ego, wp.x_m, wp.y_m, obstacles, d_brake)
+        # 1. field, waypoints (Eq. 1-9) and trigger (Sec. IV-B); 2. emergency response
+        ctx = self._context(ego, obstacles)
+        if self._trigger_t is None:
+            plan = self.apf_plan(ctx, lower_edge=True)
+            assert plan.trigger is not None
+            if self.trigger.fires(plan.trigger):
+                self._trigger_t = t_s  # latched
+                plan = self.response.engage(self, ctx, plan)
         else:
-            field = PotentialField([*road_terms, *obs_terms, target])
-            wp = apf_waypoints(field, ego.x_m, ego.y_m, n, step, cfg.apf.psi_max_rad)
-            trig = evaluate_trigger(
-                x_m=ego.x_m,
-                y_m=ego.y_m,
-                psi_ref_rad=wp.psi_ref0_rad,
-                waypoints_y_m=wp.y_m,
-                y_lower_m=road.y_lower_m,
-                gate_edge_m=self._gate_edge,
-                d_brake_m=d_brake,
-            )
-            if var.can_trigger and not self._triggered and trig.triggered:
-                self._triggered = True  # latched
-                self._trigger_t = t_s
-                if var.espp:
-                    qp_status, qp_iter = self._build_path(ego, wp.x_m, wp.y_m, obstacles, d_brake)
-                if var.remove_lower_edge or var.espp:
-                    field = PotentialField([self._lane, self._upper, *obs_terms, target])
-                    wp = apf_waypoints(field, ego.x_m, ego.y_m, n, step, cfg.apf.psi_max_rad)
+            plan = self.response.follow(self, ctx)
+        triggered = self._trigger_t is not None
+        emergency = triggered and self.response.uses_shoulder  # Eq. (30f) bound
 
-        if self._triggered and var.espp and self._path is not None:
-            lookahead = max(v * cfg.espp.lookahead_s, cfg.espp.min_lookahead_m)
-            chain_x, chain_y, _ = espp_waypoints(
-                [self._lane, self._upper, *obs_terms],
-                self._path,
-                ego.x_m,
-                ego.y_m,
-                n=n,
-                step_m=step,
-                psi_max_rad=cfg.apf.psi_max_rad,
-                lookahead_m=lookahead,
-                params=cfg.espp,
-            )
-        else:
-            assert wp is not None  # computed above whenever no ESPP path is followed
-            chain_x, chain_y = wp.x_m, wp.y_m
-
+        # 3. references and the lateral MPC (Sec. V)
         ref_y, ref_psi = smooth_references(
             ego.x_m,
             ego.y_m,
-            chain_x,
-            chain_y,
+            plan.chain_x_m,
+            plan.chain_y_m,
             speed_mps=v,
             t_s=cfg.mpc.t_s,
             lat_speed_max_mps=cfg.apf.ref_lat_speed_max_mps,
         )
-        emergency = self._triggered and (var.remove_lower_edge or var.espp)
         res = self.mpc.solve(
             y_m=ego.y_m,
             beta_rad=ego.sideslip_rad,
@@ -378,32 +258,32 @@ class PotentialFieldPlanner:
         )
         steer = float(res.steer_rad)
         self._u_prev = steer
+
+        # 4. longitudinal: full braking once the reaction time has passed
         braking = (
-            self._triggered
-            and self._trigger_t is not None
-            and t_s >= self._trigger_t + cfg.reaction_time_s - 1e-9
+            self._trigger_t is not None and t_s >= self._trigger_t + cfg.reaction_time_s - 1e-9
         )
         if braking:
             cmd = Command(steer, Longitudinal.FULL_BRAKE)
         else:
             cmd = Command(steer, Longitudinal.HOLD_SPEED, target_speed_mps=self._v_hold)
-        path = self._path
+        trig, wp, path = plan.trigger, plan.waypoints, self.response.path_report()
         self._record = StepRecord(
             t_s=t_s,
-            triggered=self._triggered,
+            triggered=triggered,
             trigger_time_s=self._trigger_t,
             braking=braking,
             gate_open=trig.gate_open if trig else False,
             d_e2r_m=trig.d_e2r_m if trig else math.inf,
-            d_brake_m=d_brake,
+            d_brake_m=ctx.d_brake_m,
             psi_ref_rad=wp.psi_ref0_rad if wp else math.nan,
-            breach_point=self._bp,
-            stop_point=path.stop_point if path else None,
-            stop_status=self._stop_status,
-            path_coeffs=path.coeffs if path else None,
-            path_refreshes=self._refreshes,
-            qp_status=qp_status,
-            qp_iterations=qp_iter,
+            breach_point=path.breach_point,
+            stop_point=path.stop_point,
+            stop_status=path.stop_status,
+            path_coeffs=path.path_coeffs,
+            path_refreshes=path.path_refreshes,
+            qp_status=plan.qp_status,
+            qp_iterations=plan.qp_iterations,
             mpc_status=res.status,
             mpc_ok=res.ok,
             mpc_iterations=res.iterations,
@@ -414,3 +294,39 @@ class PotentialFieldPlanner:
             compute_time_s=time.perf_counter() - c0,
         )
         return cmd
+
+    def _hold_at_standstill(self, t_s: float, c0: float) -> Command:
+        """Below ``espp.standstill_speed_mps``: hold the brake and the last steering angle."""
+        assert self._u_prev is not None
+        cmd = Command(self._u_prev, Longitudinal.FULL_BRAKE)
+        path = self.response.path_report()
+        self._record = StepRecord(
+            t_s=t_s,
+            triggered=self._trigger_t is not None,
+            trigger_time_s=self._trigger_t,
+            braking=True,
+            stop_point=path.stop_point,
+            stop_status=path.stop_status,
+            mpc_status="standstill",
+            steer_rad=cmd.steer_rad,
+            longitudinal=cmd.longitudinal,
+            compute_time_s=time.perf_counter() - c0,
+        )
+        return cmd
+
+
+BUILTIN_PLANNERS: dict[str, Callable[[], Planner]] = {
+    "cpf_cs": lambda: PotentialFieldPlanner(
+        "cpf_cs", ConventionalField(), NeverTrigger(), FullBraking()
+    ),
+    "apf_fb": lambda: PotentialFieldPlanner(
+        "apf_fb", AdaptiveField(), BlindAlleyTrigger(), FullBraking()
+    ),
+    "apf_no_lr": lambda: PotentialFieldPlanner(
+        "apf_no_lr", AdaptiveField(), BlindAlleyTrigger(), ShoulderBraking()
+    ),
+    "espp_apf": lambda: PotentialFieldPlanner(
+        "espp_apf", AdaptiveField(), BlindAlleyTrigger(), EsppStop()
+    ),
+}
+"""Factories of the paper's four planners, by name (the registry's built-ins)."""

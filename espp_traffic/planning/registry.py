@@ -12,35 +12,23 @@ from __future__ import annotations
 from collections.abc import Callable
 from importlib.metadata import entry_points
 
-from espp_traffic.planning.planners import Planner, PlannerVariant, PotentialFieldPlanner
+from espp_traffic.planning.planners import BUILTIN_PLANNERS
+from espp_traffic.planning.protocol import Planner
 
-__all__ = ["ENTRY_POINT_GROUP", "make_planner", "planner_names", "register_planner"]
+__all__ = [
+    "ENTRY_POINT_GROUP",
+    "PlannerFactory",
+    "make_planner",
+    "planner_names",
+    "register_planner",
+]
 
 ENTRY_POINT_GROUP = "espp_traffic.planners"
 
 PlannerFactory = Callable[[], Planner]
+"""A zero-argument callable that makes a new planner."""
 
-_BUILTIN_VARIANTS = (
-    PlannerVariant(
-        "cpf_cs", adaptive=False, can_trigger=False, remove_lower_edge=False, espp=False
-    ),
-    PlannerVariant("apf_fb", adaptive=True, can_trigger=True, remove_lower_edge=False, espp=False),
-    PlannerVariant(
-        "apf_no_lr", adaptive=True, can_trigger=True, remove_lower_edge=True, espp=False
-    ),
-    PlannerVariant("espp_apf", adaptive=True, can_trigger=True, remove_lower_edge=False, espp=True),
-)
-
-
-def _variant_factory(variant: PlannerVariant) -> PlannerFactory:
-    def factory() -> Planner:
-        return PotentialFieldPlanner(variant)
-
-    factory.__name__ = f"make_{variant.name}"
-    return factory
-
-
-_REGISTRY: dict[str, PlannerFactory] = {v.name: _variant_factory(v) for v in _BUILTIN_VARIANTS}
+_REGISTRY: dict[str, PlannerFactory] = dict(BUILTIN_PLANNERS)
 _entry_points_loaded = False
 
 

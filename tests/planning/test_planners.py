@@ -211,7 +211,7 @@ def test_espp_apf_refits_its_path_when_the_stop_point_becomes_infeasible(road, s
     refit = p.last_record
     assert refit.path_refreshes == 1 and refit.qp_status == "solved"
     assert refit.stop_point is not None and refit.stop_point != first.stop_point
-    sectors = p._sectors(obstacles)
+    sectors = p.obstacle_sectors(obstacles)
     region = classify_regions(
         np.array([refit.stop_point[0]]), np.array([refit.stop_point[1]]), sectors
     )
