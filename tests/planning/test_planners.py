@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from types import SimpleNamespace
 
 import numpy as np
@@ -10,6 +11,7 @@ import pytest
 from planning_scenes import cutting_in_obstacle, ego_at
 
 from espp_traffic.planning import (
+    CONTROL_PERIOD_S,
     Planner,
     PlannerConfig,
     StepRecord,
@@ -19,7 +21,11 @@ from espp_traffic.planning import (
 )
 from espp_traffic.planning import registry as reg
 from espp_traffic.planning.espp import REGION_S2, REGION_S3, classify_regions, stop_band_m
-from espp_traffic.types import Command, Longitudinal, ObstacleState
+from espp_traffic.road import Road
+from espp_traffic.runner import run_one
+from espp_traffic.schema import RunSpec, ScenarioParams
+from espp_traffic.types import Command, EgoState, Longitudinal, ObstacleState
+from espp_traffic.vehicle.params import VehicleParams
 
 BUILTINS = ["apf_fb", "apf_no_lr", "cpf_cs", "espp_apf"]
 
@@ -52,33 +58,95 @@ def test_unknown_planner_lists_the_known_ones() -> None:
         make_planner("no_such_planner")
 
 
-def test_a_user_planner_can_be_registered(monkeypatch, road, sedan) -> None:
+def _lane_keep_brake_class() -> type:
+    """The planner of docs/architecture.md, "Adding a planner", written out as there."""
+
+    class LaneKeepBrake:
+        """Drives straight on; brakes fully once an obstacle in its lane is under 2 s away."""
+
+        def __init__(self) -> None:
+            self.last_record: StepRecord | None = None
+
+        def reset(self, road: Road, vehicle: VehicleParams, config: PlannerConfig) -> None:
+            self.width_m = vehicle.width_m
+            self.trigger_t: float | None = None
+            self.steps: list[float] = []
+            self.last_record = None
+
+        def step(self, t_s: float, ego: EgoState, obstacles: Sequence[ObstacleState]) -> Command:
+            self.steps.append(t_s)
+            if self.trigger_t is None and any(
+                o.x_m > ego.x_m
+                and abs(o.y_m - ego.y_m) < 0.5 * (o.width_m + self.width_m)
+                and (o.x_m - ego.x_m) < 2.0 * (ego.speed_mps - o.vx_mps)
+                for o in obstacles
+            ):
+                self.trigger_t = t_s
+            braking = self.trigger_t is not None
+            cmd = Command(0.0, Longitudinal.FULL_BRAKE if braking else Longitudinal.HOLD_SPEED)
+            self.last_record = StepRecord(
+                t_s=t_s,
+                triggered=braking,
+                trigger_time_s=self.trigger_t,
+                braking=braking,
+                steer_rad=cmd.steer_rad,
+                longitudinal=cmd.longitudinal,
+            )
+            return cmd
+
+    return LaneKeepBrake
+
+
+_WALL_CLOCK = {"wall_s", "planner_step_p50_ms", "planner_step_p99_ms", "planner_step_max_ms"}
+
+
+def _run_user_planner(name: str):
+    spec = RunSpec(run_id="walkthrough", planner=name, scenario=ScenarioParams(backend="harness"))
+    return run_one(spec, trace=True)
+
+
+def test_adding_a_planner_by_name_runs_it_in_the_closed_loop(monkeypatch) -> None:
+    """The walkthrough: a user's planner, registered by name, run by ``run_one``; the
+    loop reads its record's ``triggered`` and reports when it was first set."""
     monkeypatch.setattr(reg, "_REGISTRY", dict(reg._REGISTRY))
+    cls = _lane_keep_brake_class()
+    made: list = []
 
-    class Straight:
-        last_record = None
+    def factory():
+        made.append(cls())
+        return made[-1]
 
-        def reset(self, road, vehicle, config) -> None:
-            self.v = None
-
-        def step(self, t_s, ego, obstacles) -> Command:
-            return Command(0.0, Longitudinal.HOLD_SPEED, target_speed_mps=ego.speed_mps)
-
-    register_planner("straight", Straight)
-    assert "straight" in planner_names()
-    p = make_planner("straight")
-    p.reset(road, sedan, PlannerConfig())
-    assert p.step(0.0, ego_at(), []).steer_rad == 0.0
+    register_planner("lane_keep_brake", factory)
+    assert "lane_keep_brake" in planner_names()
+    assert isinstance(make_planner("lane_keep_brake"), Planner)
     with pytest.raises(ValueError, match="already registered"):
-        register_planner("straight", Straight)
-    register_planner("straight", Straight, replace=True)
+        register_planner("lane_keep_brake", factory)
+    register_planner("lane_keep_brake", factory, replace=True)
     with pytest.raises(ValueError, match="callable"):
         register_planner("bad", 3)  # type: ignore[arg-type]
 
+    out = _run_user_planner("lane_keep_brake")
+    row, planner = out.result, made[-1]
+    assert row.status == "ok" and row.planner == "lane_keep_brake", row.error
+    # one step per control period, from the start
+    assert planner.steps == pytest.approx([k * CONTROL_PERIOD_S for k in range(len(planner.steps))])
+    # the row's trigger time is the planner's own, on the row's clock (cut-in start = 0)
+    t0 = row.sim_time_s - row.response_time_s
+    assert row.espp_triggered and planner.trigger_t is not None
+    assert row.trigger_time_s == pytest.approx(planner.trigger_t - t0, abs=1e-9)
+    assert row.trigger_time_s > 0.0  # only the cutter comes that close
+    ego = out.trace[out.trace.role == "ego"]
+    assert (ego.steer_rad == 0.0).all()
+    braked = ego[ego.t_s > row.trigger_time_s + 0.5]
+    assert len(braked) > 0 and braked.speed_mps.is_monotonic_decreasing
 
-def test_entry_points_are_loaded_lazily(monkeypatch) -> None:
+
+def test_adding_a_planner_by_entry_point_loads_it_lazily(monkeypatch) -> None:
+    """The same planner from an installed package's entry point: listing does not import
+    it, making it does, and ``run_one`` gives the same row as the registration by name."""
     monkeypatch.setattr(reg, "_REGISTRY", dict(reg._REGISTRY))
     monkeypatch.setattr(reg, "_entry_points_loaded", False)
+    cls = _lane_keep_brake_class()
     loaded = []
 
     def fake_entry_points(group: str):
@@ -86,15 +154,29 @@ def test_entry_points_are_loaded_lazily(monkeypatch) -> None:
 
         def load():
             loaded.append(True)
-            return lambda: make_planner("cpf_cs")
+            return cls
 
-        return [SimpleNamespace(name="plugin_pf", load=load)]
+        return [SimpleNamespace(name="lane_keep_brake_plugin", load=load)]
 
     monkeypatch.setattr(reg, "entry_points", fake_entry_points)
-    assert "plugin_pf" in planner_names()
+    assert "lane_keep_brake_plugin" in planner_names()
     assert not loaded  # listing does not import the plugin
-    assert isinstance(make_planner("plugin_pf"), Planner)
-    assert loaded == [True]
+    by_entry_point = _run_user_planner("lane_keep_brake_plugin").result
+    assert loaded and by_entry_point.status == "ok", by_entry_point.error
+    register_planner("lane_keep_brake", cls)
+    by_name = _run_user_planner("lane_keep_brake").result
+    skip = _WALL_CLOCK | {"planner"}
+    assert by_entry_point.model_dump(exclude=skip) == by_name.model_dump(exclude=skip)
+
+
+def test_an_entry_point_that_is_not_callable_is_an_error(monkeypatch) -> None:
+    monkeypatch.setattr(reg, "_REGISTRY", dict(reg._REGISTRY))
+    monkeypatch.setattr(reg, "_entry_points_loaded", False)
+    monkeypatch.setattr(
+        reg, "entry_points", lambda group: [SimpleNamespace(name="broken", load=lambda: 42)]
+    )
+    with pytest.raises(ValueError, match=r"broken.*not a callable factory"):
+        make_planner("broken")
 
 
 @pytest.mark.parametrize("name", BUILTINS)
