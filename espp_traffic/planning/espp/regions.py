@@ -106,7 +106,10 @@ class Sector:
         r = np.hypot(dx, dy)
         ang = np.arctan2(dy, dx) - self.heading_rad
         ang = (ang + np.pi) % (2.0 * np.pi) - np.pi
-        return (r <= self.radius_m) & ((np.abs(ang) <= self.half_angle_rad) | (r == 0.0))
+        inside: np.ndarray = (r <= self.radius_m) & (
+            (np.abs(ang) <= self.half_angle_rad) | (r == 0.0)
+        )
+        return inside
 
     def x_extent_m(self) -> tuple[float, float]:
         """``x`` range covered by the sector (apex, arc and edge rays)."""
