@@ -30,6 +30,7 @@ from typing import Any, ClassVar
 
 from espp_traffic.schema import RunSpec, ScenarioParams
 from espp_traffic.sim import world as world_mod
+from espp_traffic.sim.options import SumoOptions
 from espp_traffic.sim.world import SumoWorld
 
 PLANNERS = ("cpf_cs", "apf_fb", "apf_no_lr", "espp_apf")
@@ -140,7 +141,10 @@ def floor(seeds: list[int], sim_s: float) -> dict[str, Any]:
 def step_cost(
     lateral_resolution_m: float | None, sumo_step_s: float, sim_s: float, seed: int = 0
 ) -> dict[str, Any]:
-    w = SumoWorld(_spec("espp_apf", seed, sumo_step_s), lateral_resolution_m=lateral_resolution_m)
+    w = SumoWorld(
+        _spec("espp_apf", seed, sumo_step_s),
+        SumoOptions(lateral_resolution_m=lateral_resolution_m),
+    )
     try:
         w.start()
         n_vehicles = len(w.vehicle_ids())

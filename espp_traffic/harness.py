@@ -21,12 +21,13 @@ import math
 import sys
 
 from espp_traffic.cutin import CutinProfile
+from espp_traffic.cutin_severity import CutinSeverityMonitor
 from espp_traffic.geometry import body_box
 from espp_traffic.road import Road
 from espp_traffic.schema import RunSpec, ScenarioParams
 from espp_traffic.types import EgoState, ObstacleState
 from espp_traffic.vehicle.params import vehicle_params
-from espp_traffic.world import CutinInfo
+from espp_traffic.world import CUTTER_ID, CutinInfo
 
 EGO_X0_M = 100.0
 
@@ -44,7 +45,7 @@ class SceneWorld:
         self.cutter_params = vehicle_params(sc.cutter_vehicle)
         self.lead_in_s = lead_in_s
         self.gap_m = sc.gap_m if sc.gap_m is not None else self.cutter_params.length_m
-        self._info = CutinInfo(cutter_id="cutter")
+        self._monitor = CutinSeverityMonitor(self.ego_params, self.road.lane_edges_m[1], CUTTER_ID)
         self._profile: CutinProfile | None = None
         self._ego: EgoState | None = None
         self._cut_v0 = sc.ego_speed_mps + sc.cutter_rel_speed_mps
@@ -73,9 +74,9 @@ class SceneWorld:
         if t_s < self.lead_in_s or self._profile is None:
             x = self._x_cut0 + self._cut_v0 * t_s
             y = self.road.lane_centres_m[1]
-            return ObstacleState("cutter", x, y, 0.0, self._cut_v0, 0.0, cp.length_m, cp.width_m)
+            return ObstacleState(CUTTER_ID, x, y, 0.0, self._cut_v0, 0.0, cp.length_m, cp.width_m)
         x, y, psi, v, a, vy = self._profile.state(t_s - self.lead_in_s)
-        return ObstacleState("cutter", x, y, psi, v, a, cp.length_m, cp.width_m, lat_speed_mps=vy)
+        return ObstacleState(CUTTER_ID, x, y, psi, v, a, cp.length_m, cp.width_m, lat_speed_mps=vy)
 
     def obstacles(self, t_s: float) -> list[ObstacleState]:
         if self._profile is None and t_s >= self.lead_in_s - 1e-9:
@@ -101,31 +102,20 @@ class SceneWorld:
             width_m=self.cutter_params.width_m,
             y_lane_edge_m=self.road.lane_edges_m[1],
         )
-        self._info.start_time_s = self.lead_in_s
-        self._info.peak_lat_speed_mps = 0.0
+        self._monitor.start(self.lead_in_s)
 
     def advance(self, t_s: float, ego: EgoState) -> None:
         self._ego = ego
         if self._profile is None:
             return
-        o = self._cutter(t_s)
-        info = self._info
-        info.peak_lat_speed_mps = max(info.peak_lat_speed_mps, abs(o.lat_speed_mps))
-        near_side = o.y_m - 0.5 * o.width_m
-        if info.cross_time_s is None and near_side <= self.road.lane_edges_m[1]:
-            p = self.ego_params
-            eb = body_box(ego.x_m, ego.y_m, ego.heading_rad, p.lf_m, p.lr_m, p.length_m, p.width_m)
-            gap = (o.x_m - 0.5 * o.length_m) - (eb.x_m + 0.5 * eb.length_m)
-            closing = ego.vx_mps - o.vx_mps
-            info.cross_time_s = t_s
-            info.gap_at_cross_m = gap
-            info.ttc_at_cross_s = gap / closing if closing > 0.0 and gap > 0.0 else None
+        self._monitor.update(t_s, ego, self._cutter(t_s))
 
     def cutin(self) -> CutinInfo:
-        return self._info
+        return self._monitor.info
 
-    def external_collisions(self) -> list[str]:
-        return []
+    def external_collisions(self) -> None:
+        """None: the harness has no collision engine of its own (the loop's check is all)."""
+        return None
 
     def close(self) -> None:
         return None

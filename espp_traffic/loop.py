@@ -41,7 +41,7 @@ from espp_traffic.geometry import Box, body_box, distance, overlap
 from espp_traffic.schema import RunSpec
 from espp_traffic.types import Command, EgoState, ObstacleState
 from espp_traffic.vehicle.params import VehicleParams
-from espp_traffic.world import World
+from espp_traffic.world import EGO_ID, World
 
 TRACE_COLUMNS = (
     "t_s",
@@ -293,12 +293,8 @@ def run_closed_loop(
         "collision_with": collision_with,
         "collision_time_s": rel(collision_t),
         "impact_speed_mps": impact_speed,
-        # SUMO's own reports name "collider -> victim"; only those with the ego count
-        "sumo_collision": (
-            any("ego" in c.replace("->", " ").split() for c in external)
-            if sc.backend == "sumo"
-            else None
-        ),
+        # the world's own engine (SUMO): only collisions with the ego count
+        "sumo_collision": (None if external is None else any(c.involves(EGO_ID) for c in external)),
         "safe_stop": stopped and collision_t is None and not left_pavement and in_shoulder,
         "stop_x_m": ego.x_m if stopped else None,
         "stop_y_m": ego.y_m if stopped else None,

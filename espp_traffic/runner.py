@@ -46,9 +46,10 @@ def make_world(spec: RunSpec, **options: Any) -> World:
         from espp_traffic.harness import SceneWorld
 
         return SceneWorld(spec)
+    from espp_traffic.sim.options import SumoOptions
     from espp_traffic.sim.world import SumoWorld
 
-    return SumoWorld(spec, **options)
+    return SumoWorld(spec, SumoOptions.from_mapping(options))
 
 
 def _build_planner(spec: RunSpec, world: World) -> Any:

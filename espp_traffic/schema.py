@@ -20,7 +20,8 @@ from pydantic import BaseModel, ConfigDict, Field
 G_MPS2 = 9.81
 
 Backend = Literal["harness", "sumo"]
-CutinKind = Literal["scripted", "sumo"]
+#: a cut-in generator's name; the registered ones: ``espp_traffic.sim.cutins.cutin_names()``
+CutinKind = str
 Status = Literal["ok", "error"]
 
 
@@ -31,7 +32,13 @@ class ScenarioParams(BaseModel):
 
     backend: Backend = "harness"
     network: str = Field("paper", description="SUMO network name (sumo backend)")
-    cutin: CutinKind = Field("scripted", description="cut-in generator (sumo backend)")
+    cutin: CutinKind = Field(
+        "scripted",
+        min_length=1,
+        max_length=64,
+        description="cut-in generator (sumo backend), a registered name: built-in "
+        "'scripted' or 'sumo'",
+    )
     ego_speed_mps: float = Field(30.0, ge=1.0, le=45.0, description="paper: 30 m/s")
     cutter_rel_speed_mps: float = Field(
         2.0, ge=-15.0, le=15.0, description="cutter speed minus ego speed; paper: +2"

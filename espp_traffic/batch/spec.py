@@ -56,7 +56,6 @@ PRESETS_DIR = Path(__file__).resolve().parents[2] / "examples"
 
 _CATEGORIES: dict[str, tuple[str, ...]] = {
     "backend": ("harness", "sumo"),
-    "cutin": ("scripted", "sumo"),
 }
 
 
@@ -340,6 +339,12 @@ class BatchSpec(_Strict):
                 raise ValueError(f"{where}: unknown scenario parameter; allowed: {allowed}")
             entry = _parse_entry(value, where)
             _check_entry(entry, SCENARIO_DOMAINS[key], where)
+            if key == "cutin":  # a registered generator (plugins too), checked at load
+                from espp_traffic.sim.cutins import check_cutin_name
+
+                names = entry.values if isinstance(entry, Choice) else entry
+                for name in names if isinstance(names, list) else [names]:
+                    check_cutin_name(name)
             out[key] = entry
         return out
 

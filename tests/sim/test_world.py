@@ -9,10 +9,11 @@ from sim_helpers import T_S, cruise, make_spec
 
 from espp_traffic.geometry import Box, body_box, overlap
 from espp_traffic.sim.network import road_from_network
-from espp_traffic.sim.world import EGO_ID, SumoWorld
+from espp_traffic.sim.options import SumoOptions
+from espp_traffic.sim.world import SumoWorld
 from espp_traffic.types import EgoState, ObstacleState
 from espp_traffic.vehicle.params import vehicle_params
-from espp_traffic.world import WorldError
+from espp_traffic.world import CUTTER_ID, EGO_ID, ExternalCollision, WorldError
 
 pytestmark = pytest.mark.sumo
 
@@ -44,7 +45,7 @@ def _drive(world: SumoWorld, ego: EgoState, until_s: float, **hold: float):
 
 
 def test_takeover_state_is_the_ego_at_constant_speed(open_world) -> None:
-    w = SumoWorld(make_spec(ego_speed_mps=25.0), takeover_time_s=2.0)
+    w = SumoWorld(make_spec(ego_speed_mps=25.0), SumoOptions(takeover_time_s=2.0))
     open_world.append(w)
     assert w.road == road_from_network("paper")[0]
     ego = w.start()
@@ -58,14 +59,14 @@ def test_takeover_state_is_the_ego_at_constant_speed(open_world) -> None:
 
 
 def test_takeover_by_distance(open_world) -> None:
-    w = SumoWorld(make_spec(ego_speed_mps=20.0), takeover_distance_m=50.0)
+    w = SumoWorld(make_spec(ego_speed_mps=20.0), SumoOptions(takeover_distance_m=50.0))
     open_world.append(w)
     ego = w.start()
     assert ego.x_m + 2.4 + 0.5 * (SEDAN.lf_m - SEDAN.lr_m) == pytest.approx(650.0, abs=1e-6)
 
 
 def test_pushed_pose_comes_back_from_sumo(open_world) -> None:
-    w = SumoWorld(make_spec(cutter_rel_speed_mps=0.0), cutin_lead_s=5.0)
+    w = SumoWorld(make_spec(cutter_rel_speed_mps=0.0), SumoOptions(cutin_lead_s=5.0))
     open_world.append(w)
     ego = w.start()
     # onto the shoulder, yawed to the right: needs the permission-ignoring keepRoute bit
@@ -82,7 +83,7 @@ def test_pushed_pose_comes_back_from_sumo(open_world) -> None:
 
 
 def test_scripted_cutter_pose_in_sumo_matches_its_profile(open_world) -> None:
-    w = SumoWorld(make_spec(), cutin_lead_s=0.5)
+    w = SumoWorld(make_spec(), SumoOptions(cutin_lead_s=0.5))
     open_world.append(w)
     ego = w.start()
     for t, _, obs in _drive(w, ego, 1.6):
@@ -97,7 +98,7 @@ def test_scripted_cutter_pose_in_sumo_matches_its_profile(open_world) -> None:
 
 
 def test_side_collision_seen_by_boxes_and_by_sumo(open_world) -> None:
-    w = SumoWorld(make_spec(cutter_rel_speed_mps=0.0, gap_m=0.0), cutin_lead_s=5.0)
+    w = SumoWorld(make_spec(cutter_rel_speed_mps=0.0, gap_m=0.0), SumoOptions(cutin_lead_s=5.0))
     open_world.append(w)
     ego = w.start()
     c = _cutter(w.obstacles(0.0))
@@ -110,12 +111,13 @@ def test_side_collision_seen_by_boxes_and_by_sumo(open_world) -> None:
         overlaps.append(overlap(_ego_box(e), _box(_cutter(obs))))
     assert all(overlaps)
     hits = w.external_collisions()
-    assert any(h.startswith("ego -> cutter") or h.startswith("cutter -> ego") for h in hits)
+    assert any({h.collider, h.victim} == {EGO_ID, CUTTER_ID} for h in hits)
+    assert all(isinstance(h, ExternalCollision) for h in hits)
 
 
 def test_rear_end_collision_seen_by_boxes_and_by_sumo(open_world) -> None:
     # the ego holds 30 m/s behind a cutter that cuts in one length ahead and brakes at 7
-    w = SumoWorld(make_spec(), cutin_lead_s=0.5)
+    w = SumoWorld(make_spec(), SumoOptions(cutin_lead_s=0.5))
     open_world.append(w)
     ego = w.start()
     first_overlap = None
@@ -126,16 +128,17 @@ def test_rear_end_collision_seen_by_boxes_and_by_sumo(open_world) -> None:
     assert first_overlap is not None
     for _, _, _ in _drive(w, e, first_overlap + 0.3):
         pass
-    hits = [h for h in w.external_collisions() if "ego" in h and "cutter" in h]
+    hits = [h for h in w.external_collisions() if h.involves(EGO_ID) and h.involves(CUTTER_ID)]
     assert len(hits) == 1
-    t_sumo = float(hits[0].split("t=")[1].split(" s")[0])
+    t_sumo = hits[0].t_s
+    assert hits[0].lane.startswith("road_")  # SUMO's lane id, e.g. road_1
     # SUMO checks at its steps (0.1 s): it sees the contact within one step of the boxes
     assert first_overlap - 1e-6 <= t_sumo <= first_overlap + 0.1 + 1e-6
 
 
 @pytest.mark.parametrize("clearance_m", [2.4, 0.15])
 def test_no_false_collision_side_by_side(open_world, clearance_m: float) -> None:
-    w = SumoWorld(make_spec(cutter_rel_speed_mps=0.0, gap_m=0.0), cutin_lead_s=5.0)
+    w = SumoWorld(make_spec(cutter_rel_speed_mps=0.0, gap_m=0.0), SumoOptions(cutin_lead_s=5.0))
     open_world.append(w)
     ego = w.start()
     c = _cutter(w.obstacles(0.0))
@@ -149,7 +152,7 @@ def test_no_false_collision_side_by_side(open_world, clearance_m: float) -> None
 @pytest.mark.parametrize(("rel_mps", "gap_m"), [(2.0, None), (-3.0, 8.0), (0.0, 2.0)])
 def test_scripted_cutin_gap_and_peak_lateral_speed(open_world, rel_mps, gap_m) -> None:
     spec = make_spec(cutter_rel_speed_mps=rel_mps, gap_m=gap_m, lat_speed_mps=1.5)
-    w = SumoWorld(spec, cutin_lead_s=0.8)
+    w = SumoWorld(spec, SumoOptions(cutin_lead_s=0.8))
     open_world.append(w)
     ego = w.start()
     want = gap_m if gap_m is not None else SEDAN.length_m
@@ -174,7 +177,7 @@ def test_sumo_cutin_gap_peak_and_braking(open_world) -> None:
     spec = make_spec(
         cutin="sumo", cutter_rel_speed_mps=2.0, lat_speed_mps=2.0, cutter_decel_mps2=7.0
     )
-    w = SumoWorld(spec, cutin_lead_s=0.8)
+    w = SumoWorld(spec, SumoOptions(cutin_lead_s=0.8))
     open_world.append(w)
     ego = w.start()
     rows = list(_drive(w, ego, 4.0))
@@ -193,7 +196,7 @@ def test_sumo_cutin_gap_peak_and_braking(open_world) -> None:
 
 def test_ttc_trigger(open_world) -> None:
     spec = make_spec(cutter_rel_speed_mps=-5.0)
-    w = SumoWorld(spec, trigger="ttc", trigger_ttc_s=2.0, cutin_lead_s=0.5)
+    w = SumoWorld(spec, SumoOptions(trigger="ttc", trigger_ttc_s=2.0, cutin_lead_s=0.5))
     open_world.append(w)
     ego = w.start()
     for _ in _drive(w, ego, 1.0):
@@ -204,7 +207,7 @@ def test_ttc_trigger(open_world) -> None:
 
 def test_no_cutin_is_a_world_error(open_world) -> None:
     # the ego speeds up to 40 m/s: the 32 m/s cutter never gets a gap ahead of it
-    w = SumoWorld(make_spec(), cutin_lead_s=1.0, cutin_timeout_s=2.0)
+    w = SumoWorld(make_spec(), SumoOptions(cutin_lead_s=1.0, cutin_timeout_s=2.0))
     open_world.append(w)
     ego = w.start()
     with pytest.raises(WorldError, match="no cut-in within 2 s"):
@@ -241,7 +244,7 @@ def test_traffic_only_in_travel_lanes_and_ids(open_world) -> None:
 
 
 def test_sumo_errors_become_world_errors(open_world) -> None:
-    w = SumoWorld(make_spec(), sumo_args=("--no-such-option", "1"))
+    w = SumoWorld(make_spec(), SumoOptions(sumo_args=("--no-such-option", "1")))
     open_world.append(w)
     with pytest.raises(WorldError, match="SUMO failed to start"):
         w.start()
@@ -264,7 +267,7 @@ def test_sumo_step_must_be_a_multiple_of_the_control_period() -> None:
 
 def test_close_twice_and_a_stale_world(open_world, tmp_path) -> None:
     fcd = tmp_path / "fcd.xml"
-    w1 = SumoWorld(make_spec(), fcd_file=fcd)
+    w1 = SumoWorld(make_spec(), SumoOptions(fcd_file=fcd))
     open_world.append(w1)
     w1.start()
     w2 = SumoWorld(make_spec(seed=1))
@@ -281,7 +284,7 @@ def test_close_twice_and_a_stale_world(open_world, tmp_path) -> None:
 
 def test_collision_between_sumo_steps_is_still_reported(open_world) -> None:
     # stop at the first control step whose boxes overlap, as the loop does
-    w = SumoWorld(make_spec(gap_m=3.3, cutter_decel_mps2=7.0), cutin_lead_s=0.5)
+    w = SumoWorld(make_spec(gap_m=3.3, cutter_decel_mps2=7.0), SumoOptions(cutin_lead_s=0.5))
     open_world.append(w)
     ego = w.start()
     t = math.nan
@@ -291,15 +294,15 @@ def test_collision_between_sumo_steps_is_still_reported(open_world) -> None:
             break
     assert abs(t / 0.1 - round(t / 0.1)) > 0.05  # the contact falls between SUMO steps
     hits = w.external_collisions()
-    (hit,) = [h for h in hits if "ego" in h and "cutter" in h]
-    t_sumo = float(hit.split("t=")[1].split(" s")[0])
+    (hit,) = [h for h in hits if h.involves(EGO_ID) and h.involves(CUTTER_ID)]
+    t_sumo = hit.t_s
     assert t < t_sumo < t + 0.1  # SUMO checked at its next step, carried on to it
     assert w.external_collisions() == hits  # asking again changes nothing
 
 
 def test_freeway3_with_a_narrow_shoulder_and_a_sumo_cutin(open_world) -> None:
     spec = make_spec(network="freeway3", shoulder_width_m=2.5, cutin="sumo", traffic_vph=800.0)
-    w = SumoWorld(spec, ego_lane=1)
+    w = SumoWorld(spec, SumoOptions(ego_lane=1))
     open_world.append(w)
     assert w.road.shoulder_width_m == 2.5 and w.road.lane_widths_m == (3.75,) * 3
     ego = w.start()
@@ -319,7 +322,7 @@ def test_aggressive_traffic_reaches_sumo(open_world) -> None:
     from espp_traffic.sim.traffic import TRAFFIC_TYPE, TrafficParams
 
     wild = TrafficParams.aggressive()
-    w = SumoWorld(make_spec(seed=3, traffic_vph=1500.0), traffic=wild)
+    w = SumoWorld(make_spec(seed=3, traffic_vph=1500.0), SumoOptions(traffic=wild))
     open_world.append(w)
     w.start()
     vt = libsumo.vehicletype
