@@ -103,7 +103,10 @@ def test_crossing_gap_and_ttc_match_the_closed_form():
     # the 2 m/s speed difference over t_cross
     want_gap = SEDAN.length_m + 2.0 * t_cross
     info = world.cutin()
-    assert info.gap_at_cross_m == pytest.approx(want_gap, abs=2.0 * 0.01 + 1e-6)
+    # the crossing is interpolated between control steps (espp_traffic.cutin_severity)
+    assert info.cross_time_s == pytest.approx(world.lead_in_s + t_cross, abs=1e-5)
+    assert info.gap_at_cross_m == pytest.approx(want_gap, abs=1e-4)
+    assert out.fields["cutin_gap_m"] == info.gap_at_cross_m
     assert info.ttc_at_cross_s is None  # the cutter is still faster: not closing
     assert info.peak_lat_speed_mps == pytest.approx(2.0, rel=1e-3)
     # a constant-speed ego rear-ends the braking cutter: the closed-form contact time
@@ -118,6 +121,7 @@ def test_crossing_gap_and_ttc_match_the_closed_form():
     assert gap_at(tau_hit) == pytest.approx(0.0, abs=1e-9)
     assert out.fields["collision_time_s"] == pytest.approx(t_cross + tau_hit, abs=0.011)
     assert out.fields["end_reason"] == "collision"
+    assert out.fields["sumo_collision"] is None  # the harness has no engine of its own
 
 
 def test_early_full_brake_stops_in_lane_without_safe_stop():
