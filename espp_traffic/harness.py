@@ -10,7 +10,9 @@ The run starts ``lead_in_s`` before the cut-in with both vehicles driving
 straight, the cutter placed so that the gap is exactly ``gap_m`` at the
 trigger if the ego holds its speed; the trigger itself is by time, so every
 planner meets the same cut-in. The cutter then follows
-:class:`espp_traffic.cutin.CutinProfile` exactly.
+:class:`espp_traffic.cutin.CutinProfile` exactly; its severity (crossing,
+gap, TTC, peak lateral speed) is measured by the monitor the SUMO world uses
+too (:class:`espp_traffic.cutin_severity.CutinSeverityMonitor`).
 """
 
 from __future__ import annotations
