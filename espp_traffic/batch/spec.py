@@ -46,13 +46,14 @@ from typing import Any, Literal
 import annotated_types
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from espp_traffic.resources import presets_dir
 from espp_traffic.schema import ScenarioParams
 
 Scalar = float | int | str | bool | None
 TracePolicy = Literal["none", "all", "failures"]
 
 #: folder holding the named presets (``paper``, ``traffic-study``, ``lane-change-study``)
-PRESETS_DIR = Path(__file__).resolve().parents[2] / "examples"
+PRESETS_DIR = presets_dir()
 
 _CATEGORIES: dict[str, tuple[str, ...]] = {
     "backend": ("harness", "sumo"),
@@ -397,7 +398,7 @@ def spec_hash(spec: BatchSpec) -> str:
 
 
 def preset_names() -> list[str]:
-    """Names of the specs shipped in ``examples/``."""
+    """Names of the shipped example specs (``examples/`` in the source tree)."""
     return sorted(p.stem for p in PRESETS_DIR.glob("*.yaml"))
 
 

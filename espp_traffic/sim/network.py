@@ -1,6 +1,7 @@
 """SUMO networks: building them from their plain-XML sources, reading them back.
 
-The networks live in ``sumo_nets/`` at the top of the repository, each as
+The networks are shipped as package data (``sumo_nets/`` at the top of the
+source tree; :func:`espp_traffic.resources.networks_dir`), each as
 plain-XML sources (``<name>.nod.xml``, ``<name>.edg.xml``, ``<name>.typ.xml``
 and a ``<name>.netccfg`` naming them) and the built ``<name>.net.xml``:
 
@@ -42,9 +43,10 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
+from espp_traffic.resources import networks_dir
 from espp_traffic.road import Road
 
-NETS_DIR = Path(__file__).resolve().parents[2] / "sumo_nets"
+NETS_DIR = networks_dir()
 NETWORK_NAMES = ("paper", "freeway3")
 SUMO_DEFAULT_LANE_WIDTH_M = 3.2  # SUMO's width of a lane without a width attribute
 _STRAIGHT_TOL_M = 1e-3
@@ -114,7 +116,7 @@ def build_network(
     shoulder_width_m
         Width of lane 0 (the shoulder); None keeps the sources' width.
     src_dir
-        Folder of the sources (default: the repository's ``sumo_nets``).
+        Folder of the sources (default: the shipped networks, :data:`NETS_DIR`).
 
     Returns
     -------
