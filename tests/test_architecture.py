@@ -505,7 +505,9 @@ def test_no_import_cycle() -> None:
 
 def test_imports_point_down_the_layers() -> None:
     bad = upward_imports(import_graph(REPO), LAYERS)
-    assert not bad, "imports against the layers of docs/architecture.md:\n  " + "\n  ".join(bad)
+    assert not bad, (
+        "imports up the layers (LAYERS, 0 = bottom; docs/architecture.md):\n  " + "\n  ".join(bad)
+    )
 
 
 def test_only_the_command_line_imports_the_service_or_the_dashboard() -> None:

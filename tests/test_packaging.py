@@ -54,11 +54,13 @@ def _wall_clock(column: str) -> bool:
 
 def test_every_package_of_the_source_tree_is_listed_in_pyproject() -> None:
     package_dir: dict[str, str] = SETUPTOOLS["package-dir"]
+    # every folder holding Python code is a package (a folder without __init__.py shows up
+    # here and not in an importable list)
     on_disk = {
-        ".".join(init.parent.relative_to(REPO).parts)
+        ".".join(module.parent.relative_to(REPO).parts)
         for top in ("espp_traffic", "api", "dashboards")
-        for init in (REPO / top).rglob("__init__.py")
-        if "__pycache__" not in init.parts
+        for module in (REPO / top).rglob("*.py")
+        if "__pycache__" not in module.parts
     }
     on_disk |= {
         name for name, folder in package_dir.items() if (REPO / folder / "__init__.py").is_file()
