@@ -54,8 +54,7 @@ def _wall_clock(column: str) -> bool:
 
 def test_every_package_of_the_source_tree_is_listed_in_pyproject() -> None:
     package_dir: dict[str, str] = SETUPTOOLS["package-dir"]
-    # every folder holding Python code is a package (a folder without __init__.py shows up
-    # here and not in an importable list)
+    # every folder holding Python code counts, so one that lacks its __init__.py fails too
     on_disk = {
         ".".join(module.parent.relative_to(REPO).parts)
         for top in ("espp_traffic", "api", "dashboards")
