@@ -226,18 +226,15 @@ def trace_cache_path(settings: Settings, job_id: str, run_id: str) -> Path:
 def replay_trace(run_spec_json: str, run_fn: str | None, target: str) -> str:
     """Worker-process entry: rerun one run with its trace and write it to ``target``.
 
+    The replay of ``espp-traffic replay`` (:func:`espp_traffic.batch.replay.rerun`).
     Returns the path written. Raises :class:`NoTrace` (with the run's error)
     when the run gives no trace.
     """
-    from espp_traffic.batch.executor import resolve_run_fn
-    from espp_traffic.batch.sink import write_trace
+    from espp_traffic.batch.replay import rerun
     from espp_traffic.schema import RunSpec
 
     spec = RunSpec.model_validate_json(run_spec_json)
-    out = resolve_run_fn(run_fn)(spec, trace=True)
-    trace = getattr(out, "trace", None)
-    if trace is None:
-        result = getattr(out, "result", None)
-        raise NoTrace(getattr(result, "error", "") or "the run returned no trace")
-    path = Path(target)
-    return str(write_trace(path.parent, spec.run_id, trace, path=path))
+    done = rerun(spec, Path(target), run_fn=run_fn)
+    if done.trace_path is None:
+        raise NoTrace(str(done.row.get("error") or "the run returned no trace"))
+    return str(done.trace_path)

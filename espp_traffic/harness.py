@@ -15,15 +15,12 @@ planner meets the same cut-in. The cutter then follows
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
-import sys
 
 from espp_traffic.cutin import CutinProfile
 from espp_traffic.geometry import body_box
 from espp_traffic.road import Road
-from espp_traffic.schema import RunSpec, ScenarioParams
+from espp_traffic.schema import RunSpec
 from espp_traffic.types import EgoState, ObstacleState
 from espp_traffic.vehicle.params import vehicle_params
 from espp_traffic.world import CutinInfo
@@ -124,48 +121,8 @@ class SceneWorld:
     def cutin(self) -> CutinInfo:
         return self._info
 
-    def external_collisions(self) -> list[str]:
-        return []
+    def external_collisions(self) -> None:
+        return None  # no collision engine of its own: the loop's box check is the only one
 
     def close(self) -> None:
         return None
-
-
-def cli_scene(args: argparse.Namespace) -> int:
-    """``espp-traffic scene``: one run of the paper's scene."""
-    from espp_traffic.runner import run_one, write_trace
-
-    spec = RunSpec(
-        run_id="scene",
-        planner=args.planner,
-        scenario=ScenarioParams(
-            backend="harness", ego_speed_mps=args.speed, mu=args.mu, vehicle=args.vehicle
-        ),
-    )
-    out = run_one(spec, trace=bool(args.trace))
-    if args.trace and out.trace is not None:
-        write_trace(out.trace, args.trace)
-    row = out.result.model_dump()
-    if args.json:
-        print(json.dumps(row, indent=2))
-    else:
-        for key in (
-            "planner",
-            "ego_speed_mps",
-            "status",
-            "error",
-            "end_reason",
-            "collision",
-            "safe_stop",
-            "avg_curvature_1pm",
-            "response_time_s",
-            "max_abs_steer_rad",
-            "max_abs_lat_accel_mps2",
-            "tyre_saturation_s",
-            "planner_step_p50_ms",
-        ):
-            print(f"{key:>24}: {row[key]}")
-    if out.result.status == "error":
-        print(f"run failed: {out.result.error}", file=sys.stderr)
-        return 1
-    return 0

@@ -2,12 +2,15 @@
 
 Per control step ``k`` (``t = k T_s``, ``T_s = 10 ms``, paper Table II):
 
-1. the world reports every vehicle in sensor range at ``t``;
-2. the verdicts are checked at ``t``: oriented-box collision between the ego's
-   body and every obstacle, leaving the pavement, standstill;
-3. the planner computes a command from the ego state and the obstacles;
-4. the plant integrates the period in sub-steps of at most 1 ms;
-5. the world advances to ``t + T_s`` with the new ego state.
+1. the world reports every vehicle in sensor range at ``t``; the loop finds the
+   first one whose oriented box overlaps the ego's body (the contact);
+2. the end conditions are checked at ``t`` (:class:`EndConditions`): a contact,
+   standstill, the time limit;
+3. unless the run ends here, the planner computes a command from the ego state
+   and the obstacles, the plant integrates the period in sub-steps of at most
+   1 ms and the world advances to ``t + T_s`` with the new ego state;
+4. the step (:class:`LoopStep`: what was seen at ``t`` and, unless it was the
+   last, what the planner and the plant did) goes to every observer.
 
 A run ends at a collision, at standstill (speed below
 ``standstill_speed_mps`` for ``standstill_hold_s`` after the cut-in started),
@@ -15,33 +18,31 @@ or at the time limit (``time_limit_s`` after the cut-in started). Every time
 in the result row and the trace is measured from the cut-in's start (negative
 before it), so runs with different lead-ins compare.
 
-Metric definitions (``docs/results-schema.md`` has the full list):
-
-* ``avg_curvature_1pm`` (paper's AC): mean of ``|d chi / d s|`` over control
-  steps from the cut-in start to the end at speeds above 1 m/s, where
-  ``chi = psi + beta`` is the course angle of the CG path.
-* ``response_time_s`` (paper's RT): time from the cut-in start to the end of
-  the planner's response, i.e. the collision or the standstill (the time limit
-  when neither happens). The paper's clock starts some seconds before its cut-in,
-  so its RT values are larger by that lead-in.
-* ``min_ttc_s``: over the run, the smallest ``gap / closing speed`` to an obstacle
-  ahead whose body overlaps the ego's laterally.
+Everything the row reports is measured by an observer (:class:`Observer`:
+``update(step)`` at every step, ``fields()`` once at the end, giving columns of
+:class:`~espp_traffic.schema.RunResult`); :func:`default_observers` lists them.
+``docs/architecture.md`` ("Adding a metric") walks through adding one;
+``docs/results-schema.md`` defines every column.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
 
 from espp_traffic.geometry import Box, body_box, distance, overlap
-from espp_traffic.schema import RunSpec
+from espp_traffic.planning import Planner, StepRecord
+from espp_traffic.road import Road
+from espp_traffic.schema import EndReason, RunSpec
 from espp_traffic.types import Command, EgoState, ObstacleState
 from espp_traffic.vehicle.params import VehicleParams
-from espp_traffic.world import World
+from espp_traffic.world import CUTTER_ID, EGO_ID, CutinInfo, World
 
 TRACE_COLUMNS = (
     "t_s",
@@ -58,22 +59,23 @@ TRACE_COLUMNS = (
 )
 
 
+class PlantDiagnostics(Protocol):
+    @property
+    def tyre_saturated(self) -> bool: ...
+
+
 class Plant(Protocol):
-    t_s: float
+    """The ego vehicle's dynamics (:class:`espp_traffic.vehicle.model.VehicleModel`)."""
+
+    @property
+    def t_s(self) -> float: ...
 
     def advance(self, cmd: Command, period_s: float) -> None: ...
 
     def ego_state(self) -> EgoState: ...
 
     @property
-    def diagnostics(self) -> Any: ...
-
-
-class PlannerLike(Protocol):
-    def step(self, t_s: float, ego: EgoState, obstacles: list[ObstacleState]) -> Command: ...
-
-    @property
-    def last_record(self) -> Any: ...
+    def diagnostics(self) -> PlantDiagnostics: ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -92,6 +94,62 @@ class LoopConfig:
             )
 
 
+@dataclass(frozen=True, slots=True)
+class Action:
+    """What followed a control step: the planner's answer and where the plant took the ego.
+
+    ``compute_ms`` is the wall time of ``planner.step``; ``ego_after`` the ego's
+    state one period later (the next step's ``ego``).
+    """
+
+    command: Command
+    record: StepRecord | None
+    compute_ms: float
+    ego_after: EgoState
+
+
+@dataclass(frozen=True, slots=True)
+class LoopStep:
+    """One control step as the observers see it.
+
+    ``ego``, ``ego_box`` (the ego's body), ``obstacles`` and ``cutin`` (a copy of
+    the world's cut-in state) are taken at ``t_s``, before the planner runs.
+    ``contact`` is the index in ``obstacles`` of the first vehicle whose box
+    overlaps the ego's body (None: no contact). ``end_reason`` is set on the
+    last step only; ``action`` is None on the last step only.
+    """
+
+    k: int
+    t_s: float
+    period_s: float
+    ego: EgoState
+    ego_box: Box
+    obstacles: tuple[ObstacleState, ...]
+    contact: int | None
+    cutin: CutinInfo
+    end_reason: EndReason | None
+    action: Action | None
+
+    @property
+    def cutin_started(self) -> bool:
+        return self.cutin.start_time_s is not None
+
+    @property
+    def time_origin_s(self) -> float:
+        """The cut-in's start (0 when it never started): the origin of every time in a row."""
+        return self.cutin.start_time_s if self.cutin.start_time_s is not None else 0.0
+
+
+class Observer(Protocol):
+    """Measures a run: sees every step, then gives its columns of the result row."""
+
+    def update(self, step: LoopStep) -> None: ...
+
+    def fields(self) -> dict[str, Any]:
+        """Columns of :class:`~espp_traffic.schema.RunResult` (name -> value)."""
+        ...
+
+
 @dataclass(slots=True)
 class LoopOutcome:
     """Outcome columns of the result row, and the trace rows when asked for."""
@@ -101,7 +159,7 @@ class LoopOutcome:
 
 
 def _role(vehicle_id: str) -> str:
-    return "cutter" if vehicle_id == "cutter" else "traffic"
+    return "cutter" if vehicle_id == CUTTER_ID else "traffic"
 
 
 def _obstacle_box(o: ObstacleState) -> Box:
@@ -119,211 +177,438 @@ def _ttc(ego_box: Box, ego_vx: float, o: ObstacleState) -> float:
     return gap / closing
 
 
-def _trigger_of(record: Any) -> bool:
-    return bool(getattr(record, "triggered", False)) if record is not None else False
+class _LastStep:
+    """Keeps the last step seen (the final one once the run has ended)."""
+
+    _last: LoopStep | None
+
+    def _final(self) -> LoopStep:
+        if self._last is None:
+            raise RuntimeError(f"{type(self).__name__}: fields() before any step")
+        return self._last
+
+
+# ---------------------------------------------------------------------------- end
+
+
+class EndConditions:
+    """When a run ends (checked at every step before the planner runs).
+
+    In this order: a contact (``collision``); after the cut-in started, the
+    speed below ``standstill_speed_mps`` for ``standstill_hold_s``
+    (``standstill``) or ``time_limit_s`` elapsed (``time_limit``). A cut-in that
+    has not started after ``max_wait_for_cutin_s`` is an error.
+    """
+
+    def __init__(self, config: LoopConfig, time_limit_s: float) -> None:
+        self.config = config
+        self.time_limit_s = time_limit_s
+        self._standstill_since: float | None = None
+
+    def check(
+        self, t_s: float, ego: EgoState, contact: int | None, cutin: CutinInfo
+    ) -> EndReason | None:
+        cfg = self.config
+        if contact is not None:
+            return "collision"
+        if cutin.start_time_s is not None:
+            if ego.speed_mps < cfg.standstill_speed_mps:
+                if self._standstill_since is None:
+                    self._standstill_since = t_s
+                if t_s - self._standstill_since >= cfg.standstill_hold_s - 1e-9:
+                    return "standstill"
+            else:
+                self._standstill_since = None
+            if t_s - cutin.start_time_s >= self.time_limit_s - 1e-9:
+                return "time_limit"
+        elif t_s >= cfg.max_wait_for_cutin_s:
+            raise RuntimeError(f"no cut-in started within {cfg.max_wait_for_cutin_s:.0f} s")
+        return None
+
+
+# ---------------------------------------------------------------------- observers
+
+
+class Verdicts(_LastStep):
+    """How the run ended: collision (with whom, when, how fast), pavement, safe stop.
+
+    ``impact_speed_mps`` is the relative speed of the ego's CG (road frame) and
+    the obstacle at the contact step; ``left_pavement`` is any corner of the
+    ego's body beyond the shoulder's outer edge or the upper road edge at any
+    step; a safe stop is a standstill without either, with the whole body in
+    the shoulder.
+    """
+
+    def __init__(self, road: Road) -> None:
+        self.road = road
+        self._last = None
+        self._left_pavement = False
+
+    def update(self, step: LoopStep) -> None:
+        self._last = step
+        road = self.road
+        ys = [c[1] for c in step.ego_box.corners()]
+        if min(ys) < road.y_esl_m or max(ys) > road.y_upper_m:
+            self._left_pavement = True
+
+    def fields(self) -> dict[str, Any]:
+        last = self._final()
+        road, ego, t0 = self.road, last.ego, last.time_origin_s
+        collision_with = ""
+        collision_t: float | None = None
+        impact_speed: float | None = None
+        if last.contact is not None:
+            o = last.obstacles[last.contact]
+            collision_with = o.vehicle_id
+            collision_t = last.t_s - t0
+            vx_e, vy_e = ego.world_velocity()
+            impact_speed = math.hypot(vx_e - o.vx_mps, vy_e - o.vy_mps)
+        stopped = last.end_reason == "standstill"
+        ys = [c[1] for c in last.ego_box.corners()]
+        in_shoulder = all(road.y_esl_m <= y <= road.y_lower_m for y in ys)
+        return {
+            "end_reason": last.end_reason,
+            "collision": collision_t is not None,
+            "collision_with": collision_with,
+            "collision_time_s": collision_t,
+            "impact_speed_mps": impact_speed,
+            "safe_stop": stopped
+            and collision_t is None
+            and not self._left_pavement
+            and in_shoulder,
+            "stop_x_m": ego.x_m if stopped else None,
+            "stop_y_m": ego.y_m if stopped else None,
+            "left_pavement": self._left_pavement,
+            "time_to_stop_s": last.t_s - t0 if stopped else None,
+            "sim_time_s": last.t_s,
+        }
+
+
+class EngineCollision:
+    """``sumo_collision``: the world's own engine saw the ego collide (None: no engine)."""
+
+    def __init__(self, world: World) -> None:
+        self.world = world
+
+    def update(self, step: LoopStep) -> None:
+        return None
+
+    def fields(self) -> dict[str, Any]:
+        cols = self.world.external_collisions()
+        return {"sumo_collision": None if cols is None else any(c.involves(EGO_ID) for c in cols)}
+
+
+class Response(_LastStep):
+    """The paper's response metrics: AC, RT, and the emergency trigger.
+
+    * ``avg_curvature_1pm`` (paper's AC): mean of ``|d chi / d s|`` over control
+      steps from the cut-in start to the end at speeds above 1 m/s, where
+      ``chi = psi + beta`` is the course angle of the CG path.
+    * ``response_time_s`` (paper's RT): time from the cut-in start to the end of
+      the planner's response, i.e. the collision or the standstill (the time
+      limit when neither happens). The paper's clock starts some seconds before
+      its cut-in, so its RT values are larger by that lead-in.
+    * ``espp_triggered``, ``trigger_time_s``: the first step whose planner record
+      says ``triggered``.
+    """
+
+    def __init__(self) -> None:
+        self._last = None
+        self._trigger_t: float | None = None
+        self._curv_sum = 0.0
+        self._curv_n = 0
+        self._prev_course: float | None = None
+
+    def update(self, step: LoopStep) -> None:
+        self._last = step
+        act = step.action
+        if act is None:
+            return
+        record = act.record
+        if self._trigger_t is None and record is not None and record.triggered:
+            self._trigger_t = step.t_s
+        if step.cutin_started:
+            ego = act.ego_after
+            if ego.speed_mps > 1.0:
+                course = ego.heading_rad + ego.sideslip_rad
+                if self._prev_course is not None:
+                    self._curv_sum += abs(course - self._prev_course) / (
+                        ego.speed_mps * step.period_s
+                    )
+                    self._curv_n += 1
+                self._prev_course = course
+            else:
+                self._prev_course = None
+
+    def fields(self) -> dict[str, Any]:
+        last = self._final()
+        t0 = last.time_origin_s
+        return {
+            "avg_curvature_1pm": self._curv_sum / self._curv_n if self._curv_n else 0.0,
+            "response_time_s": last.t_s - t0,
+            "espp_triggered": self._trigger_t is not None,
+            "trigger_time_s": None if self._trigger_t is None else self._trigger_t - t0,
+        }
+
+
+class Dynamics:
+    """Peaks of the ego's dynamics over the response (each period after the cut-in started).
+
+    Sampled after the plant's period: steer, steer rate (change over the period),
+    heading, lateral acceleration, sideslip; ``tyre_saturation_s`` is the time the
+    plant reported a saturated tyre at the end of a period.
+    """
+
+    def __init__(self, plant: Plant) -> None:
+        self.plant = plant
+        self._steer = self._rate = self._heading = self._ay = self._beta = 0.0
+        self._sat_steps = 0
+        self._period_s = 0.0
+
+    def update(self, step: LoopStep) -> None:
+        act = step.action
+        if act is None or not step.cutin_started:
+            return
+        ego, ts = act.ego_after, step.period_s
+        self._period_s = ts
+        self._steer = max(self._steer, abs(ego.steer_rad))
+        self._rate = max(self._rate, abs(ego.steer_rad - step.ego.steer_rad) / ts)
+        self._heading = max(self._heading, abs(ego.heading_rad))
+        self._ay = max(self._ay, abs(ego.ay_mps2))
+        self._beta = max(self._beta, abs(ego.sideslip_rad))
+        if self.plant.diagnostics.tyre_saturated:  # the plant is at ego_after now
+            self._sat_steps += 1
+
+    def fields(self) -> dict[str, Any]:
+        return {
+            "max_abs_steer_rad": self._steer,
+            "max_abs_steer_rate_radps": self._rate,
+            "max_abs_heading_rad": self._heading,
+            "max_abs_lat_accel_mps2": self._ay,
+            "max_abs_sideslip_rad": self._beta,
+            "tyre_saturation_s": self._sat_steps * self._period_s,
+        }
+
+
+class Proximity:
+    """How close the ego came: ``min_distance_m`` (box to box) and ``min_ttc_s``.
+
+    ``min_distance_m``: the smallest distance between the ego's body and any
+    obstacle's box over the run (0 at a contact; obstacles after the contact's
+    in that step's list are not looked at). ``min_ttc_s``: after the cut-in
+    started, the smallest ``gap / closing speed`` to an obstacle ahead whose body
+    overlaps the ego's laterally. The closing speed takes the ego's BODY-frame
+    ``vx`` (not its road-frame velocity, :meth:`EgoState.world_velocity`), as
+    the committed studies were computed; using the road frame changes rows.
+    """
+
+    def __init__(self) -> None:
+        self._min_ttc = math.inf
+        self._min_dist = math.inf
+
+    def update(self, step: LoopStep) -> None:
+        ego_box = step.ego_box
+        for i, o in enumerate(step.obstacles):
+            if i == step.contact:
+                self._min_dist = 0.0
+                break
+            ob = _obstacle_box(o)
+            dx, dy = ob.x_m - ego_box.x_m, ob.y_m - ego_box.y_m
+            reach = ob.circumradius_m + ego_box.circumradius_m
+            if dx * dx + dy * dy < (reach + self._min_dist) ** 2:
+                self._min_dist = min(self._min_dist, distance(ego_box, ob))
+            if step.cutin_started:
+                self._min_ttc = min(self._min_ttc, _ttc(ego_box, step.ego.vx_mps, o))
+
+    def fields(self) -> dict[str, Any]:
+        return {
+            "min_ttc_s": None if math.isinf(self._min_ttc) else self._min_ttc,
+            "min_distance_m": None if math.isinf(self._min_dist) else self._min_dist,
+        }
+
+
+class CutinSeverity:
+    """The cut-in's own severity as the world measured it (``CutinInfo``), read at the end.
+
+    Read from the world itself when the run's columns are gathered, after
+    :class:`EngineCollision`: asking SUMO for its collisions can step it once more
+    (to its next step boundary) and the severity includes that step.
+    """
+
+    def __init__(self, world: World) -> None:
+        self.world = world
+
+    def update(self, step: LoopStep) -> None:
+        return None
+
+    def fields(self) -> dict[str, Any]:
+        info = self.world.cutin()
+        return {
+            "cutin_gap_m": info.gap_at_cross_m,
+            "cutin_ttc_s": info.ttc_at_cross_s,
+            "cutin_peak_lat_speed_mps": info.peak_lat_speed_mps,
+        }
+
+
+class ComputeCost:
+    """Wall time of the planner's steps: median, 99th percentile, maximum (ms)."""
+
+    def __init__(self) -> None:
+        self._step_ms: list[float] = []
+
+    def update(self, step: LoopStep) -> None:
+        if step.action is not None:
+            self._step_ms.append(step.action.compute_ms)
+
+    def fields(self) -> dict[str, Any]:
+        arr = np.asarray(self._step_ms) if self._step_ms else np.zeros(1)
+        return {
+            "planner_step_p50_ms": float(np.percentile(arr, 50)),
+            "planner_step_p99_ms": float(np.percentile(arr, 99)),
+            "planner_step_max_ms": float(arr.max()),
+        }
+
+
+class TraceRecorder(_LastStep):
+    """The run's time series, one row per vehicle and step (``TRACE_COLUMNS``).
+
+    Times are from the cut-in start, like every time in the row. Gives no
+    columns; the rows are :meth:`rows`.
+    """
+
+    def __init__(self, ego_params: VehicleParams) -> None:
+        self.ego_params = ego_params
+        self._last = None
+        self._rows: list[tuple[Any, ...]] = []
+
+    def update(self, step: LoopStep) -> None:
+        self._last = step
+        p, ego, t = self.ego_params, step.ego, step.t_s
+        box = step.ego_box
+        self._rows.append(
+            (
+                t,
+                EGO_ID,
+                "ego",
+                box.x_m,
+                box.y_m,
+                ego.heading_rad,
+                ego.speed_mps,
+                p.length_m,
+                p.width_m,
+                ego.steer_rad,
+                ego.ay_mps2,
+            )
+        )
+        for o in step.obstacles:
+            self._rows.append(
+                (
+                    t,
+                    o.vehicle_id,
+                    _role(o.vehicle_id),
+                    o.x_m,
+                    o.y_m,
+                    o.heading_rad,
+                    o.speed_mps,
+                    o.length_m,
+                    o.width_m,
+                    math.nan,
+                    math.nan,
+                )
+            )
+
+    def rows(self) -> list[tuple[Any, ...]]:
+        t0 = self._final().time_origin_s
+        return [(r[0] - t0, *r[1:]) for r in self._rows]
+
+    def fields(self) -> dict[str, Any]:
+        return {}
+
+
+def default_observers(world: World, plant: Plant) -> list[Observer]:
+    """The observers behind every column of a run's outcome (not the trace).
+
+    Their ``fields()`` are gathered in this order; :class:`CutinSeverity` must
+    come after :class:`EngineCollision` (see there).
+    """
+    return [
+        Verdicts(world.road),
+        EngineCollision(world),
+        CutinSeverity(world),
+        Response(),
+        Dynamics(plant),
+        Proximity(),
+        ComputeCost(),
+    ]
+
+
+# --------------------------------------------------------------------------- loop
+
+
+def _step_facts(
+    ego: EgoState, obstacles: Sequence[ObstacleState], p: VehicleParams
+) -> tuple[Box, int | None]:
+    """The ego's body box and the index of the first obstacle it overlaps."""
+    ego_box = body_box(ego.x_m, ego.y_m, ego.heading_rad, p.lf_m, p.lr_m, p.length_m, p.width_m)
+    for i, o in enumerate(obstacles):
+        if overlap(ego_box, _obstacle_box(o)):
+            return ego_box, i
+    return ego_box, None
 
 
 def run_closed_loop(
     world: World,
-    planner: PlannerLike,
+    planner: Planner,
     plant: Plant,
     spec: RunSpec,
     ego_params: VehicleParams,
     *,
     config: LoopConfig | None = None,
     trace: bool = False,
+    observers: Sequence[Observer] = (),
 ) -> LoopOutcome:
-    """Run one closed loop to its end and measure it (see the module docstring)."""
+    """Run one closed loop to its end and measure it (see the module docstring).
+
+    ``observers`` are measured beside :func:`default_observers`; their columns
+    join the outcome's (a column given twice is a ``ValueError``).
+    """
     cfg = config or LoopConfig()
-    sc = spec.scenario
-    road = world.road
     ts = cfg.control_period_s
-    p = ego_params
+    ending = EndConditions(cfg, spec.scenario.time_limit_s)
+    recorder = TraceRecorder(ego_params) if trace else None
+    watching: list[Observer] = [*default_observers(world, plant), *observers]
+    if recorder is not None:
+        watching.append(recorder)
 
     ego = plant.ego_state()
     k = 0
-    t = 0.0
-    step_ms: list[float] = []
-    rows: list[tuple[Any, ...]] = []
-
-    collision_with = ""
-    collision_t: float | None = None
-    impact_speed: float | None = None
-    left_pavement = False
-    end_reason = "time_limit"
-    standstill_since: float | None = None
-    trigger_t: float | None = None
-    min_ttc = math.inf
-    min_dist = math.inf
-    max_steer = max_rate = max_heading = max_ay = max_beta = 0.0
-    sat_steps = 0
-    curv_sum = 0.0
-    curv_n = 0
-    prev_steer = ego.steer_rad
-    prev_course: float | None = None
-
     while True:
-        obstacles = world.obstacles(t)
-        info = world.cutin()
-        started = info.start_time_s is not None
-        t0 = info.start_time_s if started else math.nan
-        ego_box = body_box(ego.x_m, ego.y_m, ego.heading_rad, p.lf_m, p.lr_m, p.length_m, p.width_m)
-
-        # --- verdicts at t ---------------------------------------------------
-        for o in obstacles:
-            ob = _obstacle_box(o)
-            if overlap(ego_box, ob):
-                collision_with = o.vehicle_id
-                collision_t = t
-                vx_e = ego.vx_mps * math.cos(ego.heading_rad) - ego.vy_mps * math.sin(
-                    ego.heading_rad
-                )
-                vy_e = ego.vx_mps * math.sin(ego.heading_rad) + ego.vy_mps * math.cos(
-                    ego.heading_rad
-                )
-                impact_speed = math.hypot(vx_e - o.vx_mps, vy_e - o.vy_mps)
-                min_dist = 0.0
-                break
-            dx, dy = ob.x_m - ego_box.x_m, ob.y_m - ego_box.y_m
-            reach = ob.circumradius_m + ego_box.circumradius_m
-            if dx * dx + dy * dy < (reach + min_dist) ** 2:
-                min_dist = min(min_dist, distance(ego_box, ob))
-            if started:
-                min_ttc = min(min_ttc, _ttc(ego_box, ego.vx_mps, o))
-        ys = [c[1] for c in ego_box.corners()]
-        if min(ys) < road.y_esl_m or max(ys) > road.y_upper_m:
-            left_pavement = True
-
-        if trace:
-            rows.append(
-                (
-                    t,
-                    "ego",
-                    "ego",
-                    ego_box.x_m,
-                    ego_box.y_m,
-                    ego.heading_rad,
-                    ego.speed_mps,
-                    p.length_m,
-                    p.width_m,
-                    ego.steer_rad,
-                    ego.ay_mps2,
-                )
-            )
-            for o in obstacles:
-                rows.append(
-                    (
-                        t,
-                        o.vehicle_id,
-                        _role(o.vehicle_id),
-                        o.x_m,
-                        o.y_m,
-                        o.heading_rad,
-                        o.speed_mps,
-                        o.length_m,
-                        o.width_m,
-                        math.nan,
-                        math.nan,
-                    )
-                )
-
-        if collision_t is not None:
-            end_reason = "collision"
-            break
-        if started:
-            if ego.speed_mps < cfg.standstill_speed_mps:
-                if standstill_since is None:
-                    standstill_since = t
-                if t - standstill_since >= cfg.standstill_hold_s - 1e-9:
-                    end_reason = "standstill"
-                    break
-            else:
-                standstill_since = None
-            if t - t0 >= sc.time_limit_s - 1e-9:
-                end_reason = "time_limit"
-                break
-        elif t >= cfg.max_wait_for_cutin_s:
-            raise RuntimeError(f"no cut-in started within {cfg.max_wait_for_cutin_s:.0f} s")
-
-        # --- plan, move ------------------------------------------------------
-        c0 = time.perf_counter()
-        cmd = planner.step(t, ego, obstacles)
-        step_ms.append((time.perf_counter() - c0) * 1e3)
-        if trigger_t is None and _trigger_of(planner.last_record):
-            trigger_t = t
-        plant.advance(cmd, ts)
-        ego = plant.ego_state()
-        k += 1
         t = k * ts
-        world.advance(t, ego)
+        obstacles = tuple(world.obstacles(t))
+        info = copy.copy(world.cutin())
+        ego_box, contact = _step_facts(ego, obstacles, ego_params)
+        end = ending.check(t, ego, contact, info)
+        action: Action | None = None
+        if end is None:
+            c0 = time.perf_counter()
+            cmd = planner.step(t, ego, list(obstacles))
+            compute_ms = (time.perf_counter() - c0) * 1e3
+            plant.advance(cmd, ts)
+            ego_after = plant.ego_state()
+            world.advance((k + 1) * ts, ego_after)
+            action = Action(cmd, planner.last_record, compute_ms, ego_after)
+        step = LoopStep(k, t, ts, ego, ego_box, obstacles, contact, info, end, action)
+        for observer in watching:
+            observer.update(step)
+        if action is None:
+            break
+        ego = action.ego_after
+        k += 1
 
-        # --- dynamics over the response (from the cut-in start) --------------
-        if started:
-            max_steer = max(max_steer, abs(ego.steer_rad))
-            max_rate = max(max_rate, abs(ego.steer_rad - prev_steer) / ts)
-            max_heading = max(max_heading, abs(ego.heading_rad))
-            max_ay = max(max_ay, abs(ego.ay_mps2))
-            max_beta = max(max_beta, abs(ego.sideslip_rad))
-            if plant.diagnostics.tyre_saturated:
-                sat_steps += 1
-            if ego.speed_mps > 1.0:
-                course = ego.heading_rad + ego.sideslip_rad
-                if prev_course is not None:
-                    curv_sum += abs(course - prev_course) / (ego.speed_mps * ts)
-                    curv_n += 1
-                prev_course = course
-            else:
-                prev_course = None
-        prev_steer = ego.steer_rad
-
-    info = world.cutin()
-    t0 = info.start_time_s if info.start_time_s is not None else 0.0
-    end_t = t
-    stopped = end_reason == "standstill"
-    in_shoulder = all(road.y_esl_m <= y <= road.y_lower_m for y in ys)
-    step_arr = np.asarray(step_ms) if step_ms else np.zeros(1)
-
-    def rel(x: float | None) -> float | None:
-        return None if x is None else x - t0
-
-    external = world.external_collisions()
-    fields: dict[str, Any] = {
-        "end_reason": end_reason,
-        "collision": collision_t is not None,
-        "collision_with": collision_with,
-        "collision_time_s": rel(collision_t),
-        "impact_speed_mps": impact_speed,
-        # SUMO's own reports name "collider -> victim"; only those with the ego count
-        "sumo_collision": (
-            any("ego" in c.replace("->", " ").split() for c in external)
-            if sc.backend == "sumo"
-            else None
-        ),
-        "safe_stop": stopped and collision_t is None and not left_pavement and in_shoulder,
-        "stop_x_m": ego.x_m if stopped else None,
-        "stop_y_m": ego.y_m if stopped else None,
-        "left_pavement": left_pavement,
-        "time_to_stop_s": rel(end_t) if stopped else None,
-        "avg_curvature_1pm": curv_sum / curv_n if curv_n else 0.0,
-        "response_time_s": rel(end_t),
-        "espp_triggered": trigger_t is not None,
-        "trigger_time_s": rel(trigger_t),
-        "max_abs_steer_rad": max_steer,
-        "max_abs_steer_rate_radps": max_rate,
-        "max_abs_heading_rad": max_heading,
-        "max_abs_lat_accel_mps2": max_ay,
-        "max_abs_sideslip_rad": max_beta,
-        "tyre_saturation_s": sat_steps * ts,
-        "min_ttc_s": None if math.isinf(min_ttc) else min_ttc,
-        "min_distance_m": None if math.isinf(min_dist) else min_dist,
-        "cutin_gap_m": info.gap_at_cross_m,
-        "cutin_ttc_s": info.ttc_at_cross_s,
-        "cutin_peak_lat_speed_mps": info.peak_lat_speed_mps,
-        "planner_step_p50_ms": float(np.percentile(step_arr, 50)),
-        "planner_step_p99_ms": float(np.percentile(step_arr, 99)),
-        "planner_step_max_ms": float(step_arr.max()),
-        "sim_time_s": end_t,
-    }
-    if trace:  # trace times from the cut-in start, like every time in the row
-        rows = [(r[0] - t0, *r[1:]) for r in rows]
-    return LoopOutcome(fields, rows)
+    fields: dict[str, Any] = {}
+    for observer in watching:
+        for name, value in observer.fields().items():
+            if name in fields:
+                raise ValueError(f"observers: column {name!r} is given by two observers")
+            fields[name] = value
+    return LoopOutcome(fields, recorder.rows() if recorder is not None else [])

@@ -1,16 +1,14 @@
 """The paper's Table III reproduced: four planners at 20, 25, 30 and 35 m/s.
 
-``espp-traffic paper-table`` runs the ``paper`` preset (``examples/paper.yaml``)
-through the batch layer, on the plain-Python harness (``--backend harness``,
-default) or in SUMO (``--backend sumo``), and sets each result beside the
-paper's own numbers (Lin, Javanmardi, Tsukada, Table III; values transcribed
-in ``PAPER_TABLE_III``).
+:func:`run_paper_table` (``espp-traffic paper-table``) runs the ``paper`` preset
+(``examples/paper.yaml``) through the batch layer, on the plain-Python harness
+(``--backend harness``, default) or in SUMO (``--backend sumo``), and sets each
+result beside the paper's own numbers (Lin, Javanmardi, Tsukada, Table III;
+values transcribed in ``PAPER_TABLE_III``).
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -205,23 +203,3 @@ def run_paper_table(
     run_batch(spec, folder, workers=workers)
     runs = pd.read_csv(folder / "runs.csv")
     return compare_with_paper(runs), folder
-
-
-def cli_paper_table(args: argparse.Namespace) -> int:
-    """``espp-traffic paper-table``."""
-    out_dir = Path(args.results) if args.results else None
-    table, folder = run_paper_table(args.backend, workers=args.workers, out_dir=out_dir)
-    if args.plots:
-        runs = pd.read_csv(folder / "runs.csv")
-        for path in plot_paths(folder, runs, Path(args.plots)):
-            print(f"wrote {path}")
-    text = to_markdown(table, args.backend)
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(text, encoding="utf-8")
-    if args.json:
-        print(json.dumps(table.to_dict(orient="records"), indent=2, default=str))
-    else:
-        print(text)
-        print(f"results folder (runs.csv, summary.csv, traces/): {folder}")
-    return 0

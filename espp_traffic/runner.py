@@ -7,20 +7,19 @@ a bad parameter combination found late) becomes a row with ``status =
 
 from __future__ import annotations
 
-import argparse
 import contextlib
-import json
-import sys
 import time
 import traceback
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
-from espp_traffic.loop import TRACE_COLUMNS, run_closed_loop
-from espp_traffic.schema import RunResult, RunSpec, ScenarioParams, scenario_columns
+from espp_traffic.loop import TRACE_COLUMNS, Observer, run_closed_loop
+from espp_traffic.planning import Planner
+from espp_traffic.schema import RunResult, RunSpec, scenario_columns
 from espp_traffic.vehicle.params import vehicle_params
 from espp_traffic.world import World
 
@@ -51,7 +50,7 @@ def make_world(spec: RunSpec, **options: Any) -> World:
     return SumoWorld(spec, **options)
 
 
-def _build_planner(spec: RunSpec, world: World) -> Any:
+def _build_planner(spec: RunSpec, world: World) -> Planner:
     from espp_traffic.planning import PlannerConfig, make_planner
 
     sc = spec.scenario
@@ -63,8 +62,20 @@ def _build_planner(spec: RunSpec, world: World) -> Any:
     return planner
 
 
-def run_one(spec: RunSpec, *, trace: bool = False, **world_options: Any) -> RunOutput:
-    """Run ``spec`` to its end; never raises for a failure inside the run."""
+def run_one(
+    spec: RunSpec,
+    *,
+    trace: bool = False,
+    observers: Sequence[Observer] = (),
+    result_type: type[RunResult] = RunResult,
+    **world_options: Any,
+) -> RunOutput:
+    """Run ``spec`` to its end; never raises for a failure inside the run.
+
+    ``observers`` measure beside the loop's own (:func:`espp_traffic.loop.default_observers`);
+    their columns must be fields of ``result_type`` (a subclass of ``RunResult``
+    that declares them). ``world_options`` go to the world (``SumoWorld``'s options).
+    """
     from espp_traffic.vehicle.model import VehicleModel
 
     wall0 = time.perf_counter()
@@ -84,15 +95,17 @@ def run_one(spec: RunSpec, *, trace: bool = False, **world_options: Any) -> RunO
             speed_mps=ego0.vx_mps,
         )
         planner = _build_planner(spec, world)
-        outcome = run_closed_loop(world, planner, plant, spec, params, trace=trace)
-        row = RunResult(**base, **outcome.fields, wall_s=time.perf_counter() - wall0)
+        outcome = run_closed_loop(
+            world, planner, plant, spec, params, trace=trace, observers=observers
+        )
+        row = result_type(**base, **outcome.fields, wall_s=time.perf_counter() - wall0)
         frame = pd.DataFrame(outcome.trace_rows, columns=list(TRACE_COLUMNS)) if trace else None
         return RunOutput(row, frame)
     except Exception as exc:  # a failed run is a row, never a crash of the caller
         last = traceback.extract_tb(exc.__traceback__)[-1]
         where = f" (at {Path(last.filename).name}:{last.lineno})"
         message = f"{type(exc).__name__}: {exc}{where}"
-        row = RunResult(
+        row = result_type(
             **base,
             status="error",
             error=message[:2000],
@@ -105,44 +118,3 @@ def run_one(spec: RunSpec, *, trace: bool = False, **world_options: Any) -> RunO
             # closing a broken world must not hide the run's own error
             with contextlib.suppress(Exception):
                 world.close()
-
-
-def write_trace(trace: pd.DataFrame, path: str | Path) -> None:
-    """Write a trace as CSV (long format, ``espp_traffic.loop.TRACE_COLUMNS``)."""
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    trace.to_csv(path, index=False, float_format="%.6g")
-
-
-def cli_run(args: argparse.Namespace) -> int:
-    """``espp-traffic run``: one cut-in run in SUMO."""
-    spec = RunSpec(
-        run_id="run",
-        planner=args.planner,
-        seed=args.seed,
-        scenario=ScenarioParams(
-            backend="sumo",
-            network=args.network,
-            cutin=args.cutin,
-            ego_speed_mps=args.ego_speed,
-            gap_m=args.gap,
-            lat_speed_mps=args.lat_speed,
-            cutter_decel_mps2=args.decel,
-            mu=args.mu,
-            traffic_vph=args.traffic,
-            vehicle=args.vehicle,
-        ),
-    )
-    options = {"fcd_file": args.fcd} if args.fcd else {}
-    out = run_one(spec, trace=bool(args.trace), **options)
-    if args.trace and out.trace is not None:
-        write_trace(out.trace, args.trace)
-    row = out.result.model_dump()
-    if args.json:
-        print(json.dumps(row, indent=2))
-    else:
-        for key, value in row.items():
-            print(f"{key:>26}: {value}")
-    if out.result.status == "error":
-        print(f"run failed: {out.result.error}", file=sys.stderr)
-        return 1
-    return 0

@@ -15,13 +15,16 @@ from __future__ import annotations
 import json
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 G_MPS2 = 9.81
 
 Backend = Literal["harness", "sumo"]
 CutinKind = Literal["scripted", "sumo"]
 Status = Literal["ok", "error"]
+#: How a run ended: the loop's end conditions (``espp_traffic.loop.EndConditions``), or an
+#: error. Leaving the pavement does not end a run; it is the ``left_pavement`` column.
+EndReason = Literal["collision", "standstill", "time_limit", "error"]
 
 
 class ScenarioParams(BaseModel):
@@ -72,6 +75,25 @@ class ScenarioParams(BaseModel):
     sumo_step_s: float = Field(0.1, gt=0.0, le=1.0, description="SUMO step (sumo backend)")
     planner_params: dict[str, float] = Field(default_factory=dict)
 
+    @model_validator(mode="after")
+    def _harness_takes_no_sumo_fields(self) -> ScenarioParams:
+        """The harness has no SUMO: a SUMO-only field away from its default is refused."""
+        if self.backend != "harness":
+            return self
+        sumo_only = {
+            "network": self.network != "paper",
+            "cutin": self.cutin != "scripted",
+            "traffic_vph": self.traffic_vph != 0.0,
+            "sumo_step_s": self.sumo_step_s != 0.1,
+        }
+        for name, set_away in sumo_only.items():
+            if set_away:
+                raise ValueError(
+                    f"{name}: {getattr(self, name)!r} needs the sumo backend; "
+                    "the harness (backend 'harness') has no SUMO"
+                )
+        return self
+
     @property
     def cutter_decel_resolved_mps2(self) -> float:
         """The cutter's deceleration: the given value, or ``mu g`` when it is None."""
@@ -116,11 +138,12 @@ class RunResult(BaseModel):
     shoulder_width_m: float
     reaction_time_s: float
     time_limit_s: float
+    sumo_step_s: float
     planner_params: str = "{}"  # the run's planner-parameter overrides, as a JSON object
     # status
     status: Status = "ok"
     error: str = ""
-    end_reason: str = ""  # collision | standstill | left_pavement | time_limit | error
+    end_reason: EndReason
     # outcome
     collision: bool = False
     collision_with: str = ""

@@ -197,12 +197,23 @@ class RunsWriter:
         self.close()
 
 
-def write_trace(out_dir: Path, run_id: str, trace: pd.DataFrame, path: Path | None = None) -> Path:
-    """Write a run's trace as ``traces/<run_id>.csv`` (or to ``path``)."""
+def write_trace(
+    out_dir: Path,
+    run_id: str,
+    trace: pd.DataFrame,
+    path: Path | None = None,
+    *,
+    float_format: str | None = None,
+) -> Path:
+    """Write a run's trace as ``traces/<run_id>.csv`` (or to ``path``), atomically.
+
+    Floats are written as pandas writes them (round trip) unless ``float_format``
+    is given (``espp-traffic scene/run --trace``: ``"%.6g"``).
+    """
     target = path if path is not None else Path(out_dir) / TRACES_DIR / f"{run_id}.csv"
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = target.with_name(target.name + ".part")
-    trace.to_csv(tmp, index=False)
+    trace.to_csv(tmp, index=False, float_format=float_format)
     tmp.replace(target)
     return target
 

@@ -61,7 +61,7 @@ from espp_traffic.sim.traffic import (
 )
 from espp_traffic.types import EgoState, ObstacleState
 from espp_traffic.vehicle.params import vehicle_params
-from espp_traffic.world import CutinInfo, WorldError
+from espp_traffic.world import CutinInfo, ExternalCollision, WorldError
 
 EGO_ID = "ego"
 CUTTER_ID = "cutter"
@@ -268,7 +268,7 @@ class SumoWorld:
         self._sizes: dict[str, tuple[float, float]] = {}
         self._ego: EgoState | None = None
         self._info = CutinInfo(cutter_id=CUTTER_ID)
-        self._collisions: list[str] = []
+        self._collisions: list[ExternalCollision] = []
         self._collision_keys: set[tuple[str, str]] = set()
         self._cutin = cutin_sumo.make_generator(self)
         self.trigger_gap_m: float | None = None  # measured gap at the trigger
@@ -368,7 +368,7 @@ class SumoWorld:
                 continue
             self._collision_keys.add(key)
             self._collisions.append(
-                f"{c.collider} -> {c.victim} ({c.type}, t={self._t_sumo:.2f} s, lane {c.lane})"
+                ExternalCollision(c.collider, c.victim, c.type, self._t_sumo, c.lane)
             )
 
     def _sumo_step(self) -> None:
@@ -647,8 +647,8 @@ class SumoWorld:
     def cutin(self) -> CutinInfo:
         return self._info
 
-    def external_collisions(self) -> list[str]:
-        """SUMO's collisions since the takeover: ``"collider -> victim (type, t, lane)"``.
+    def external_collisions(self) -> list[ExternalCollision]:
+        """SUMO's collisions since the takeover, each pair of vehicles once.
 
         SUMO checks collisions only when it steps. When the loop ends between
         two SUMO steps (it stops at the control step of its own box collision),

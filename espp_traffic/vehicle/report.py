@@ -29,7 +29,6 @@ plant's code:
 
 from __future__ import annotations
 
-import json
 import math
 from typing import Any
 
@@ -37,7 +36,7 @@ import numpy as np
 
 from espp_traffic.types import Command, Longitudinal
 from espp_traffic.vehicle.model import VehicleModel
-from espp_traffic.vehicle.params import G_MPS2, VehicleParams, vehicle_params
+from espp_traffic.vehicle.params import G_MPS2, VehicleParams
 
 REPORT_MU_RANGE = (0.1, 1.2)
 _DT_S = 1e-3  # trace resolution of the report manoeuvres
@@ -315,29 +314,3 @@ def vehicle_report(params: VehicleParams, mu: float) -> list[dict[str, Any]]:
         )
     )
     return rows
-
-
-def format_table(rows: list[dict[str, Any]]) -> str:
-    """Plain-text table of :func:`vehicle_report` rows."""
-    head = f"{'test':<24} {'quantity':<24} {'unit':<6} {'measured':>10} {'reference':>10} "
-    head += f"{'ratio':>7}  note"
-    lines = [head, "-" * len(head)]
-    for r in rows:
-        lines.append(
-            f"{r['test']:<24} {r['quantity']:<24} {r['unit']:<6} {r['measured']:>10.4g} "
-            f"{r['reference']:>10.4g} {r['ratio']:>7.4f}  {r['note']}"
-        )
-    return "\n".join(lines)
-
-
-def cli_main(args: Any) -> int:
-    """``espp-traffic vehicle-report [--vehicle CLASS] [--mu MU] [--json]``."""
-    mu = _check_mu(args.mu)
-    params = vehicle_params(args.vehicle)
-    rows = vehicle_report(params, mu)
-    if args.json:
-        print(json.dumps(rows, indent=2))
-    else:
-        print(f"vehicle {params.name}, mu {mu}")
-        print(format_table(rows))
-    return 0

@@ -11,10 +11,11 @@ import pytest
 from batch_fakes import comparable_rows
 
 from espp_traffic.batch import executor
-from espp_traffic.batch.cli import TerminalProgress, replay_run
 from espp_traffic.batch.executor import Progress
+from espp_traffic.batch.replay import replay_run
 from espp_traffic.batch.sink import read_rows
 from espp_traffic.cli import main
+from espp_traffic.cli.batch import TerminalProgress
 
 SPEC = {
     "name": "cli",

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 from batch_fakes import comparable_rows
 
-from espp_traffic.batch.cli import replay_run
 from espp_traffic.batch.executor import run_batch
+from espp_traffic.batch.replay import replay_run
 from espp_traffic.batch.sink import read_rows
 from espp_traffic.batch.spec import BatchSpec
 

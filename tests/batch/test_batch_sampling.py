@@ -109,6 +109,7 @@ def test_lhs_hits_every_stratum_once_per_dimension(n):
         seed=9,
         sampling={"method": "lhs", "n": n},
         scenario={
+            "backend": "sumo",  # traffic is SUMO's
             "lat_speed_mps": {"dist": "uniform", "low": 0.5, "high": 3.0},
             "gap_m": normal,
             "traffic_vph": {"dist": "uniform", "low": 0.0, "high": 1800.0},

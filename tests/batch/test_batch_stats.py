@@ -109,6 +109,7 @@ def _row(i, planner, code):
     else:
         row = RunResult(
             **fields,
+            end_reason="collision" if code == "C" else "standstill",
             collision=code == "C",
             safe_stop=code == "S",
             time_to_stop_s=TIME_TO_STOP[i] if planner == "espp_apf" else None,
@@ -182,7 +183,11 @@ def _write_espp_runs(tmp_path, spec, scenarios, collided):
         for i, scenario in enumerate(scenarios):
             rs = RunSpec(run_id=f"s{i:05d}-espp_apf", planner="espp_apf", seed=i, scenario=scenario)
             w.append(
-                RunResult(**scenario_columns(rs), collision=i == collided).model_dump()
+                RunResult(
+                    **scenario_columns(rs),
+                    end_reason="collision" if i == collided else "standstill",
+                    collision=i == collided,
+                ).model_dump()
                 | {"scenario_index": i}
             )
 

@@ -110,7 +110,7 @@ def test_side_collision_seen_by_boxes_and_by_sumo(open_world) -> None:
         overlaps.append(overlap(_ego_box(e), _box(_cutter(obs))))
     assert all(overlaps)
     hits = w.external_collisions()
-    assert any(h.startswith("ego -> cutter") or h.startswith("cutter -> ego") for h in hits)
+    assert any({h.collider, h.victim} == {"ego", "cutter"} for h in hits)
 
 
 def test_rear_end_collision_seen_by_boxes_and_by_sumo(open_world) -> None:
@@ -126,9 +126,9 @@ def test_rear_end_collision_seen_by_boxes_and_by_sumo(open_world) -> None:
     assert first_overlap is not None
     for _, _, _ in _drive(w, e, first_overlap + 0.3):
         pass
-    hits = [h for h in w.external_collisions() if "ego" in h and "cutter" in h]
+    hits = [h for h in w.external_collisions() if h.involves("ego") and h.involves("cutter")]
     assert len(hits) == 1
-    t_sumo = float(hits[0].split("t=")[1].split(" s")[0])
+    t_sumo = hits[0].t_s
     # SUMO checks at its steps (0.1 s): it sees the contact within one step of the boxes
     assert first_overlap - 1e-6 <= t_sumo <= first_overlap + 0.1 + 1e-6
 
@@ -291,8 +291,8 @@ def test_collision_between_sumo_steps_is_still_reported(open_world) -> None:
             break
     assert abs(t / 0.1 - round(t / 0.1)) > 0.05  # the contact falls between SUMO steps
     hits = w.external_collisions()
-    (hit,) = [h for h in hits if "ego" in h and "cutter" in h]
-    t_sumo = float(hit.split("t=")[1].split(" s")[0])
+    (hit,) = [h for h in hits if h.involves("ego") and h.involves("cutter")]
+    t_sumo = hit.t_s
     assert t < t_sumo < t + 0.1  # SUMO checked at its next step, carried on to it
     assert w.external_collisions() == hits  # asking again changes nothing
 

@@ -9,9 +9,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from espp_traffic.cli import main as cli
+from espp_traffic.cli.vehicle_report import main as cli_main
 from espp_traffic.vehicle.params import G_MPS2, vehicle_params
 from espp_traffic.vehicle.report import (
-    cli_main,
     linear_bicycle,
     linear_ramp_step_yaw_rate,
     vehicle_report,

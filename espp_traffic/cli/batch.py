@@ -1,43 +1,33 @@
-"""``espp-traffic batch`` and ``espp-traffic replay`` (arguments in ``espp_traffic.cli``).
+"""``espp-traffic batch SPEC --out DIR [--workers N] [--scheduler ADDR] [--dashboard] [--quiet]``.
 
-``batch SPEC --out DIR [--workers N] [--scheduler ADDRESS] [--dashboard] [--quiet]``
-    runs a spec file or preset into ``DIR`` (resuming what is there), shows
-    progress on stderr (one line rewritten in place on a terminal, a plain line
-    every ~10 % otherwise), writes ``summary.csv`` and ``comparison.csv`` and
-    prints the per-planner summary.
-
-``replay DIR RUN_ID --trace FILE``
-    rebuilds the run's ``RunSpec`` from the manifest and the run id, reruns it
-    with a trace, checks that the row equals the stored one (wall-clock columns
-    aside) and writes the trace CSV.
+Runs a spec file or preset into ``DIR`` (resuming what is there), shows
+progress on stderr (one line rewritten in place on a terminal, a plain line
+every ~10 % otherwise), writes ``summary.csv`` and ``comparison.csv``, prints
+the per-planner summary and, with ``--dashboard``, writes ``DIR/dashboard.html``.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import math
 import sys
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
-import pandas as pd
+if TYPE_CHECKING:
+    from espp_traffic.batch.executor import Progress
 
-from espp_traffic.batch.executor import Progress, RunFnRef, execute_run, run_batch
-from espp_traffic.batch.sampling import expand
-from espp_traffic.batch.sink import (
-    SUMMARY_CSV,
-    format_row,
-    read_manifest,
-    read_rows,
-    wall_clock_columns,
-    write_trace,
-)
-from espp_traffic.batch.spec import load_spec, parse_spec
-from espp_traffic.batch.stats import write_statistics
-from espp_traffic.schema import RunSpec
+
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser("batch", help="run a batch spec; write runs/summary/comparison CSVs")
+    p.add_argument("spec", help="batch spec file (JSON or YAML) or preset name")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--workers", type=int, default=None, help="local processes (default: cores)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address")
+    p.add_argument("--dashboard", action="store_true", help="write dashboard.html beside")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.set_defaults(handler=main)
 
 
 def _duration(seconds: float | None) -> str:
@@ -88,6 +78,10 @@ class TerminalProgress:
 
 def summary_table(out_dir: Path) -> str:
     """The per-planner ``all`` rows of ``summary.csv`` as a small text table."""
+    import pandas as pd
+
+    from espp_traffic.batch.sink import SUMMARY_CSV
+
     summary = pd.read_csv(Path(out_dir) / SUMMARY_CSV)
     rows = summary[summary["group"] == "all"]
 
@@ -117,17 +111,18 @@ def summary_table(out_dir: Path) -> str:
 
 def _dashboard_builder() -> Callable[[Path, Path], Any]:
     try:
-        module = importlib.import_module("dashboards.build")
-    except ModuleNotFoundError as exc:
+        from dashboards.build import build_dashboard
+    except ImportError as exc:
         raise ValueError(f"--dashboard: the dashboard builder is not available ({exc})") from None
-    builder = getattr(module, "build_dashboard", None)
-    if builder is None:
-        raise ValueError("--dashboard: dashboards.build has no build_dashboard function")
-    return builder
+    return build_dashboard
 
 
-def cli_batch(args: argparse.Namespace) -> int:
-    """``espp-traffic batch``: run, write the statistics, print the summary."""
+def main(args: argparse.Namespace) -> int:
+    """Run, write the statistics, print the summary."""
+    from espp_traffic.batch.executor import run_batch
+    from espp_traffic.batch.spec import load_spec
+    from espp_traffic.batch.stats import write_statistics
+
     spec = load_spec(args.spec)
     out = Path(args.out)
     build = _dashboard_builder() if getattr(args, "dashboard", False) else None
@@ -162,61 +157,3 @@ def cli_batch(args: argparse.Namespace) -> int:
         build(out, target)
         print(f"wrote {target}")
     return 130 if interrupted else 0
-
-
-# --------------------------------------------------------------------------- replay
-
-
-@dataclass
-class Replay:
-    """A replayed run: its spec, the stored and the new row, and the columns that differ."""
-
-    spec: RunSpec
-    stored: dict[str, str]
-    new: dict[str, str]
-    differences: dict[str, tuple[str, str]] = field(default_factory=dict)
-    trace_path: Path | None = None
-
-    @property
-    def matches(self) -> bool:
-        return not self.differences
-
-
-def replay_run(
-    out_dir: str | Path, run_id: str, trace_path: str | Path, *, run_fn: RunFnRef | None = None
-) -> Replay:
-    """Rerun ``run_id`` of ``out_dir`` with a trace and compare its row with the stored one."""
-    out = Path(out_dir)
-    manifest = read_manifest(out)
-    spec = parse_spec(manifest["spec"], f"{out}/manifest.json")
-    found = [(i, rs) for i, rs in expand(spec) if rs.run_id == run_id]
-    if not found:
-        raise ValueError(f"run_id: {run_id!r} is not a run of the batch in {out}")
-    stored = [r for r in read_rows(out) if r["run_id"] == run_id]
-    if not stored:
-        raise ValueError(f"run_id: {run_id!r} has no row in {out}/runs.csv yet")
-    index, rs = found[0]
-    record = execute_run(rs, index, "all", run_fn, None)
-    new = format_row(record.row)
-    skip = set(wall_clock_columns())
-    diffs = {c: (stored[0][c], new[c]) for c in new if c not in skip and stored[0][c] != new[c]}
-    written = None
-    if record.trace is not None:
-        written = write_trace(out, run_id, record.trace, path=Path(trace_path))
-    return Replay(rs, stored[0], new, diffs, written)
-
-
-def cli_replay(args: argparse.Namespace) -> int:
-    """``espp-traffic replay``: exit 0 when the rerun reproduces the stored row."""
-    result = replay_run(args.dir, args.run_id, args.trace)
-    if result.trace_path is not None:
-        print(f"wrote {result.trace_path}")
-    else:
-        print("the run returned no trace", file=sys.stderr)
-    if result.matches:
-        print(f"{args.run_id}: the rerun reproduces the stored row")
-        return 0
-    print(f"{args.run_id}: the rerun differs from the stored row:", file=sys.stderr)
-    for col, (old, new) in result.differences.items():
-        print(f"  {col}: stored {old!r}, rerun {new!r}", file=sys.stderr)
-    return 1

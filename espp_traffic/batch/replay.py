@@ -1,0 +1,181 @@
+"""Replaying runs: rerun a run of a results folder and check it against its stored row.
+
+A run is a pure function of its ``RunSpec`` (planner, seed, scenario), and the
+spec is rebuilt from the folder's manifest and the run id, so a rerun must give
+the stored row again, column for column as written (``runs.csv`` holds exact
+round-trip values), wall-clock columns aside.
+
+* :func:`rerun`: one ``RunSpec`` run again with its trace (written atomically):
+  what ``espp-traffic replay`` and the REST service's trace endpoint both use.
+* :func:`replay_run`: rerun one run of a folder and compare its row.
+* :func:`sample_run_ids` and :func:`replay_sample`: a sample of a folder's rows
+  spread over planners and outcomes, each replayed.
+
+A stored ``runs.csv`` written before a column existed (``sumo_step_s``) lacks
+it; such a column is not compared (it is named in :attr:`Replay.unchecked`),
+every column the file has is.
+"""
+
+from __future__ import annotations
+
+import random
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from espp_traffic.batch.executor import RunFnRef, execute_run
+from espp_traffic.batch.sampling import expand
+from espp_traffic.batch.sink import (
+    format_row,
+    read_manifest,
+    read_rows,
+    wall_clock_columns,
+    write_trace,
+)
+from espp_traffic.batch.spec import BatchSpec, parse_spec
+from espp_traffic.schema import RunSpec
+
+
+@dataclass(frozen=True, slots=True)
+class Rerun:
+    """A run done again: its row (as ``runs.csv`` holds it) and the trace written."""
+
+    row: dict[str, Any]
+    trace_path: Path | None
+
+
+def rerun(
+    run_spec: RunSpec,
+    trace_path: Path,
+    *,
+    scenario_index: int = 0,
+    run_fn: RunFnRef | None = None,
+) -> Rerun:
+    """Run ``run_spec`` again with its trace; write the trace to ``trace_path``.
+
+    Never raises for a failing run (it is an error row without a trace, as in
+    a batch); ``trace_path`` is then not written.
+    """
+    record = execute_run(run_spec, scenario_index, "all", run_fn, None)
+    written = None
+    if record.trace is not None:
+        written = write_trace(trace_path.parent, run_spec.run_id, record.trace, path=trace_path)
+    return Rerun(record.row, written)
+
+
+@dataclass(frozen=True)
+class Replay:
+    """A replayed run: its spec, the stored and the new row, and the columns that differ.
+
+    ``unchecked``: columns this version writes that the stored file does not have.
+    """
+
+    spec: RunSpec
+    stored: dict[str, str]
+    new: dict[str, str]
+    differences: dict[str, tuple[str, str]] = field(default_factory=dict)
+    trace_path: Path | None = None
+    unchecked: tuple[str, ...] = ()
+
+    @property
+    def matches(self) -> bool:
+        return not self.differences
+
+
+@dataclass(frozen=True)
+class ResultsFolder:
+    """A results folder's spec (from its manifest), its runs and its stored rows."""
+
+    path: Path
+    spec: BatchSpec
+    runs: dict[str, tuple[int, RunSpec]]
+    rows: dict[str, dict[str, str]]
+
+    @classmethod
+    def open(cls, out_dir: str | Path) -> ResultsFolder:
+        out = Path(out_dir)
+        manifest = read_manifest(out)
+        spec = parse_spec(manifest["spec"], f"{out}/manifest.json")
+        runs = {rs.run_id: (i, rs) for i, rs in expand(spec)}
+        rows: dict[str, dict[str, str]] = {}
+        for row in read_rows(out):
+            rows.setdefault(row["run_id"], row)  # the first row of a run id counts
+        return cls(out, spec, runs, rows)
+
+    def replay(self, run_id: str, trace_path: Path, *, run_fn: RunFnRef | None = None) -> Replay:
+        """Rerun ``run_id`` with its trace and compare its row with the stored one."""
+        if run_id not in self.runs:
+            raise ValueError(f"run_id: {run_id!r} is not a run of the batch in {self.path}")
+        stored = self.rows.get(run_id)
+        if stored is None:
+            raise ValueError(f"run_id: {run_id!r} has no row in {self.path}/runs.csv yet")
+        index, rs = self.runs[run_id]
+        done = rerun(rs, trace_path, scenario_index=index, run_fn=run_fn)
+        new = format_row(done.row)
+        skip = set(wall_clock_columns())
+        unchecked = tuple(c for c in new if c not in stored)
+        diffs = {
+            c: (stored[c], new[c])
+            for c in new
+            if c not in skip and c in stored and stored[c] != new[c]
+        }
+        return Replay(rs, stored, new, diffs, done.trace_path, unchecked)
+
+
+def replay_run(
+    out_dir: str | Path, run_id: str, trace_path: str | Path, *, run_fn: RunFnRef | None = None
+) -> Replay:
+    """Rerun ``run_id`` of ``out_dir`` with a trace and compare its row with the stored one."""
+    return ResultsFolder.open(out_dir).replay(run_id, Path(trace_path), run_fn=run_fn)
+
+
+def _outcome(row: dict[str, str]) -> str:
+    if row.get("status") != "ok":
+        return "error"
+    if row.get("collision") == "True":
+        return "collision"
+    return "safe_stop" if row.get("safe_stop") == "True" else "other"
+
+
+def sample_run_ids(rows: Iterable[dict[str, str]], n: int, seed: int = 0) -> list[str]:
+    """``n`` run ids spread over planners and outcomes (collision, safe stop, other, error).
+
+    The rows are put in strata by planner and outcome; the strata take turns
+    (in sorted order), each giving a random row of its own (``seed``) until
+    ``n`` are chosen or every row is. Deterministic given the rows and the seed.
+    """
+    if n < 1:
+        raise ValueError(f"sample: must be at least 1, got {n}")
+    strata: dict[tuple[str, str], list[str]] = {}
+    for row in rows:
+        strata.setdefault((row["planner"], _outcome(row)), []).append(row["run_id"])
+    rng = random.Random(seed)
+    queues = []
+    for key in sorted(strata):
+        ids = sorted(set(strata[key]))
+        rng.shuffle(ids)
+        queues.append(ids)
+    chosen: list[str] = []
+    while len(chosen) < n and any(queues):
+        for queue in queues:
+            if queue and len(chosen) < n:
+                chosen.append(queue.pop())
+    return chosen
+
+
+def replay_sample(
+    out_dir: str | Path,
+    n: int,
+    trace_dir: Path,
+    *,
+    seed: int = 0,
+    run_fn: RunFnRef | None = None,
+) -> list[Replay]:
+    """Replay ``n`` rows of ``out_dir`` chosen by :func:`sample_run_ids`.
+
+    The traces are written to ``trace_dir``.
+    """
+    folder = ResultsFolder.open(out_dir)
+    ids = sample_run_ids((r for r in folder.rows.values() if r["run_id"] in folder.runs), n, seed)
+    return [folder.replay(i, trace_dir / f"{i}.csv", run_fn=run_fn) for i in ids]

@@ -1,0 +1,51 @@
+"""The ``espp-traffic`` command: one module per sub-command.
+
+Each module declares its arguments (``add_parser``) and holds its handler
+(``main(args) -> exit code``), which calls into the layer that does the work
+and prints what it returns; the library modules never print. A handler
+imports that layer only when its sub-command runs, so ``espp-traffic --help``
+never loads SUMO, the web framework or the dashboards. Choices in the help come
+from the registries (planners, vehicle classes, networks, cut-in generators).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from espp_traffic import __version__
+from espp_traffic.cli import (
+    batch,
+    dashboard,
+    paper_table,
+    replay,
+    run,
+    scene,
+    serve,
+    vehicle_report,
+)
+
+#: The sub-commands in the order ``--help`` lists them.
+COMMANDS = (vehicle_report, scene, paper_table, run, batch, replay, serve, dashboard)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="espp-traffic",
+        description="Traffic-level evaluation of emergency path planners (ESPP-APF).",
+    )
+    parser.add_argument("--version", action="version", version=f"espp-traffic {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for command in COMMANDS:
+        command.add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.handler(args) or 0)
+    except ValueError as exc:  # bad input: say what and where, no traceback
+        print(f"espp-traffic {args.command}: error: {exc}", file=sys.stderr)
+        return 2

@@ -1,0 +1,74 @@
+"""What several sub-commands share: the choices from the registries, printing a row."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, get_args
+
+from espp_traffic.planning import planner_names
+from espp_traffic.schema import Backend, CutinKind
+from espp_traffic.vehicle.params import VEHICLE_CLASSES
+
+
+def vehicle_choices() -> list[str]:
+    return list(VEHICLE_CLASSES)
+
+
+def backend_choices() -> list[str]:
+    return list(get_args(Backend))
+
+
+def cutin_choices() -> list[str]:
+    """The cut-in generators (``ScenarioParams.cutin``)."""
+    return list(get_args(CutinKind))
+
+
+def network_choices() -> list[str]:
+    """The networks shipped with the package."""
+    from espp_traffic.sim.network import NETWORK_NAMES
+
+    return list(NETWORK_NAMES)
+
+
+def add_scenario_args(p: argparse.ArgumentParser) -> None:
+    """``--planner``, ``--vehicle``, ``--mu``, ``--json``, ``--trace`` (``scene`` and ``run``)."""
+    p.add_argument(
+        "--planner", default="espp_apf", choices=planner_names(), help="planner (registered names)"
+    )
+    p.add_argument(
+        "--vehicle", default="sedan", choices=vehicle_choices(), help="ego vehicle class"
+    )
+    p.add_argument("--mu", type=float, default=0.75, help="road friction (default 0.75)")
+    p.add_argument("--json", action="store_true", help="print the result row as JSON")
+    p.add_argument("--trace", metavar="FILE", help="write the time series as CSV")
+
+
+def print_run(out: Any, as_json: bool, keys: Sequence[str] | None, width: int) -> int:
+    """Print a run's row (JSON, or ``key: value`` lines for ``keys``); the exit code.
+
+    ``out`` is a :class:`espp_traffic.runner.RunOutput`; a failed run is reported
+    on stderr and exits 1.
+    """
+    row = out.result.model_dump()
+    if as_json:
+        print(json.dumps(row, indent=2))
+    else:
+        for key in keys if keys is not None else list(row):
+            print(f"{key:>{width}}: {row[key]}")
+    if out.result.status == "error":
+        print(f"run failed: {out.result.error}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def write_run_trace(out: Any, path: str | None) -> None:
+    """Write a run's trace to ``path`` (when asked for and there is one), 6 significant digits."""
+    from espp_traffic.batch.sink import write_trace
+
+    if path and out.trace is not None:
+        target = Path(path)
+        write_trace(target.parent, out.result.run_id, out.trace, path=target, float_format="%.6g")

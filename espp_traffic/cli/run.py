@@ -1,0 +1,58 @@
+"""``espp-traffic run``: one cut-in run in SUMO."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from espp_traffic.cli._common import (
+    add_scenario_args,
+    cutin_choices,
+    network_choices,
+    print_run,
+    write_run_trace,
+)
+
+
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser("run", help="one cut-in run in SUMO")
+    add_scenario_args(p)
+    p.add_argument("--network", default="paper", choices=network_choices(), help="SUMO network")
+    p.add_argument("--cutin", choices=cutin_choices(), default="scripted")
+    p.add_argument("--ego-speed", type=float, default=30.0, help="m/s")
+    p.add_argument("--gap", type=float, default=None, help="m; default one body length")
+    p.add_argument("--lat-speed", type=float, default=2.0, help="cutter peak lateral m/s")
+    p.add_argument(
+        "--decel", type=float, default=None, help="cutter deceleration m/s^2 (default mu g)"
+    )
+    p.add_argument("--traffic", type=float, default=0.0, help="vehicles per hour per lane")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--fcd", metavar="FILE", help="write SUMO's FCD output")
+    p.set_defaults(handler=main)
+
+
+def main(args: argparse.Namespace) -> int:
+    from espp_traffic.runner import run_one
+    from espp_traffic.schema import RunSpec, ScenarioParams
+
+    spec = RunSpec(
+        run_id="run",
+        planner=args.planner,
+        seed=args.seed,
+        scenario=ScenarioParams(
+            backend="sumo",
+            network=args.network,
+            cutin=args.cutin,
+            ego_speed_mps=args.ego_speed,
+            gap_m=args.gap,
+            lat_speed_mps=args.lat_speed,
+            cutter_decel_mps2=args.decel,
+            mu=args.mu,
+            traffic_vph=args.traffic,
+            vehicle=args.vehicle,
+        ),
+    )
+    options: dict[str, Any] = {"fcd_file": args.fcd} if args.fcd else {}
+    out = run_one(spec, trace=bool(args.trace), **options)
+    write_run_trace(out, args.trace)
+    return print_run(out, args.json, None, width=26)
