@@ -141,3 +141,82 @@ def test_progress_rewrites_one_line_on_a_tty():
     assert "\n" not in stream.getvalue() and stream.getvalue().count("\r") == 3
     reporter.finish()
     assert stream.getvalue().endswith("10/10 runs, 1 failed, 12.0 runs/min, 1m30s left\n")
+
+
+def test_a_sweep_over_the_sumo_step_summarises(tmp_path, fake_default, capsys):
+    spec = SPEC | {"scenario": {"backend": "sumo", "sumo_step_s": [0.05, 0.1]}}
+    path = tmp_path / "step.json"
+    path.write_text(json.dumps(spec))
+    out = tmp_path / "out"
+    assert main(["batch", str(path), "--out", str(out), "--quiet"]) == 0
+    assert sorted({r["sumo_step_s"] for r in read_rows(out)}) == ["0.05", "0.1"]
+    with (out / "summary.csv").open() as fh:
+        groups = [r for r in csv.DictReader(fh) if r["group"] == "sumo_step_s"]
+    # two planners x two steps, two runs (one per step) in each
+    assert sorted((r["planner"], r["bin"], r["n"]) for r in groups) == [
+        (p, b, "1") for p in ("cpf_cs", "espp_apf") for b in ("0.05", "0.1")
+    ]
+
+
+def test_a_harness_batch_with_sumo_traffic_exits_2_naming_the_field(tmp_path, capsys):
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(SPEC | {"scenario": {"traffic_vph": [0, 600]}}))
+    assert main(["batch", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "traffic_vph: 600.0 needs the sumo backend" in capsys.readouterr().err
+
+
+def _rewrite_runs(out, rows, header):
+    with (out / "runs.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=header, lineterminator="\n", extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
+
+
+def test_a_folder_written_before_the_sumo_step_column_replays(done_batch, tmp_path):
+    out, _ = done_batch
+    rows = read_rows(out)
+    _rewrite_runs(out, rows, [c for c in rows[0] if c != "sumo_step_s"])
+    result = replay_run(out, "s00002-cpf_cs", tmp_path / "t.csv")
+    assert result.matches and result.unchecked == ("sumo_step_s",)
+    assert "sumo_step_s" not in result.stored and result.new["sumo_step_s"] == "0.1"
+
+
+def test_replay_sample_spreads_over_planners_and_outcomes(done_batch, capsys):
+    out, _ = done_batch
+    rows = {r["run_id"]: r for r in read_rows(out)}
+    strata = {(r["planner"], r["collision"], r["safe_stop"]) for r in rows.values()}
+    assert main(["replay", str(out), "--sample", str(len(strata)), "--seed", "3"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[-1] == f"{len(strata)} of {len(strata)} replayed runs reproduce their rows"
+    chosen = [line.split()[1] for line in lines[:-1]]
+    assert all(line.startswith("OK   ") for line in lines[:-1])
+    # one run of every planner-and-outcome stratum
+    assert {(rows[i]["planner"], rows[i]["collision"], rows[i]["safe_stop"]) for i in chosen} == (
+        strata
+    )
+    # a changed row is found and the command fails
+    changed = chosen[0]
+    for r in rows.values():
+        if r["run_id"] == changed:
+            r["max_abs_steer_rad"] = "9.0"
+    _rewrite_runs(out, list(rows.values()), list(next(iter(rows.values()))))
+    assert main(["replay", str(out), "--sample", "8"]) == 1
+    captured = capsys.readouterr()
+    assert f"DIFF {changed}" in captured.out and "max_abs_steer_rad: stored '9.0'" in captured.err
+    assert "7 of 8 replayed runs reproduce their rows" in captured.out
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["s00001-espp_apf"],  # no --trace
+        [],  # neither a run nor a sample
+        ["s00001-espp_apf", "--trace", "t.csv", "--sample", "2"],
+        ["--sample", "2", "--trace", "t.csv"],
+    ],
+)
+def test_replay_arguments_are_checked(argv, tmp_path, capsys):
+    with pytest.raises(SystemExit) as stop:
+        main(["replay", str(tmp_path), *argv])
+    assert stop.value.code == 2
+    assert "usage: espp-traffic replay" in capsys.readouterr().err
