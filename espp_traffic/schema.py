@@ -25,6 +25,8 @@ Status = Literal["ok", "error"]
 #: How a run ended: the loop's end conditions (``espp_traffic.loop.EndConditions``), or an
 #: error. Leaving the pavement does not end a run; it is the ``left_pavement`` column.
 EndReason = Literal["collision", "standstill", "time_limit", "error"]
+#: Scenario fields only SUMO uses: a harness scenario must leave them at their defaults.
+SUMO_ONLY_FIELDS = ("network", "cutin", "traffic_vph", "sumo_step_s")
 
 
 class ScenarioParams(BaseModel):
@@ -80,16 +82,11 @@ class ScenarioParams(BaseModel):
         """The harness has no SUMO: a SUMO-only field away from its default is refused."""
         if self.backend != "harness":
             return self
-        sumo_only = {
-            "network": self.network != "paper",
-            "cutin": self.cutin != "scripted",
-            "traffic_vph": self.traffic_vph != 0.0,
-            "sumo_step_s": self.sumo_step_s != 0.1,
-        }
-        for name, set_away in sumo_only.items():
-            if set_away:
+        for name in SUMO_ONLY_FIELDS:
+            value = getattr(self, name)
+            if value != type(self).model_fields[name].default:
                 raise ValueError(
-                    f"{name}: {getattr(self, name)!r} needs the sumo backend; "
+                    f"{name}: {value!r} needs the sumo backend; "
                     "the harness (backend 'harness') has no SUMO"
                 )
         return self
