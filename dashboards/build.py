@@ -72,7 +72,7 @@ import plotly
 import plotly.offline
 
 from espp_traffic.batch.stats import CONTINUOUS_METRICS
-from espp_traffic.schema import RunResult, ScenarioParams
+from espp_traffic.schema import LATER_COLUMNS, RunResult, ScenarioParams
 
 ColumnKind = Literal["str", "int", "float", "bool"]
 
@@ -293,6 +293,9 @@ def read_runs(path: Path) -> dict[str, list[Any]]:
     """
     kinds = run_column_kinds()
     frame = _read_csv_text(path)
+    for column in LATER_COLUMNS:  # a file older than these columns: empty cells
+        if column not in frame.columns:
+            frame[column] = ""
     _check_columns(path, frame, list(kinds))
     cols = _convert(path, frame, kinds)
     bad = sorted({s for s in cols["status"] if s not in ("ok", "error")})

@@ -25,6 +25,8 @@ Status = Literal["ok", "error"]
 #: How a run ended: the loop's end conditions (``espp_traffic.loop.EndConditions``), or an
 #: error. Leaving the pavement does not end a run; it is the ``left_pavement`` column.
 EndReason = Literal["collision", "standstill", "time_limit", "error"]
+#: Columns a ``runs.csv`` written by an earlier version lacks; its readers take them as empty.
+LATER_COLUMNS = ("sumo_step_s",)
 #: Scenario fields only SUMO uses: a harness scenario must leave them at their defaults.
 SUMO_ONLY_FIELDS = ("network", "cutin", "traffic_vph", "sumo_step_s")
 
@@ -135,7 +137,7 @@ class RunResult(BaseModel):
     shoulder_width_m: float
     reaction_time_s: float
     time_limit_s: float
-    sumo_step_s: float
+    sumo_step_s: float | None  # None only in a row of a file older than the column
     planner_params: str = "{}"  # the run's planner-parameter overrides, as a JSON object
     # status
     status: Status = "ok"

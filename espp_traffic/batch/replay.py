@@ -11,9 +11,10 @@ round-trip values), wall-clock columns aside.
 * :func:`sample_run_ids` and :func:`replay_sample`: a sample of a folder's rows
   spread over planners and outcomes, each replayed.
 
-A stored ``runs.csv`` written before a column existed (``sumo_step_s``) lacks
-it; such a column is not compared (it is named in :attr:`Replay.unchecked`),
-every column the file has is.
+A stored ``runs.csv`` written before a column existed
+(:data:`espp_traffic.schema.LATER_COLUMNS`: ``sumo_step_s``) lacks it; such a
+column is not compared (it is named in :attr:`Replay.unchecked`), every other
+column is, and one the file lacks is a difference.
 """
 
 from __future__ import annotations
@@ -34,7 +35,10 @@ from espp_traffic.batch.sink import (
     write_trace,
 )
 from espp_traffic.batch.spec import BatchSpec, parse_spec
-from espp_traffic.schema import RunSpec
+from espp_traffic.schema import LATER_COLUMNS, RunSpec
+
+#: The stored value of a column the stored file does not have (and should).
+MISSING = "<no such column>"
 
 
 @dataclass(frozen=True, slots=True)
@@ -114,11 +118,11 @@ class ResultsFolder:
         done = rerun(rs, trace_path, scenario_index=index, run_fn=run_fn)
         new = format_row(done.row)
         skip = set(wall_clock_columns())
-        unchecked = tuple(c for c in new if c not in stored)
+        unchecked = tuple(c for c in LATER_COLUMNS if c not in stored)
         diffs = {
-            c: (stored[c], new[c])
+            c: (stored.get(c, MISSING), new[c])
             for c in new
-            if c not in skip and c in stored and stored[c] != new[c]
+            if c not in skip and c not in unchecked and stored.get(c, MISSING) != new[c]
         }
         return Replay(rs, stored, new, diffs, done.trace_path, unchecked)
 

@@ -172,13 +172,24 @@ def _rewrite_runs(out, rows, header):
         w.writerows(rows)
 
 
-def test_a_folder_written_before_the_sumo_step_column_replays(done_batch, tmp_path):
+def test_a_folder_written_before_the_sumo_step_column_loads_and_replays(
+    done_batch, tmp_path, capsys
+):
     out, _ = done_batch
     rows = read_rows(out)
     _rewrite_runs(out, rows, [c for c in rows[0] if c != "sumo_step_s"])
     result = replay_run(out, "s00002-cpf_cs", tmp_path / "t.csv")
     assert result.matches and result.unchecked == ("sumo_step_s",)
     assert "sumo_step_s" not in result.stored and result.new["sumo_step_s"] == "0.1"
+    # the statistics and the dashboard read it (the column empty)
+    for name in ("summary.csv", "comparison.csv", "dashboard.html"):
+        (out / name).unlink(missing_ok=True)
+    assert main(["dashboard", str(out), "--out", str(tmp_path / "d.html")]) == 0
+    assert (tmp_path / "d.html").stat().st_size > 0
+    # a column that is not a later one is a difference when the file lacks it
+    _rewrite_runs(out, rows, [c for c in rows[0] if c not in ("sumo_step_s", "min_ttc_s")])
+    result = replay_run(out, "s00002-cpf_cs", tmp_path / "t.csv")
+    assert list(result.differences) == ["min_ttc_s"]
 
 
 def test_replay_sample_spreads_over_planners_and_outcomes(done_batch, capsys):
