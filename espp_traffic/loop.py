@@ -59,7 +59,9 @@ TRACE_COLUMNS = (
 )
 
 
-class PlantDiagnostics(Protocol):
+class Diagnostics(Protocol):
+    """What the loop reads of the plant's diagnostics."""
+
     @property
     def tyre_saturated(self) -> bool: ...
 
@@ -75,7 +77,7 @@ class Plant(Protocol):
     def ego_state(self) -> EgoState: ...
 
     @property
-    def diagnostics(self) -> PlantDiagnostics: ...
+    def diagnostics(self) -> Diagnostics: ...
 
 
 @dataclass(frozen=True, slots=True)
