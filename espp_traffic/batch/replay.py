@@ -134,7 +134,8 @@ def replay_run(
     return ResultsFolder.open(out_dir).replay(run_id, Path(trace_path), run_fn=run_fn)
 
 
-def _outcome(row: dict[str, str]) -> str:
+def outcome(row: dict[str, str]) -> str:
+    """A stored row's outcome: ``error``, ``collision``, ``safe_stop`` or ``other``."""
     if row.get("status") != "ok":
         return "error"
     if row.get("collision") == "True":
@@ -145,26 +146,43 @@ def _outcome(row: dict[str, str]) -> str:
 def sample_run_ids(rows: Iterable[dict[str, str]], n: int, seed: int = 0) -> list[str]:
     """``n`` run ids spread over planners and outcomes (collision, safe stop, other, error).
 
-    The rows are put in strata by planner and outcome; the strata take turns
-    (in sorted order), each giving a random row of its own (``seed``) until
-    ``n`` are chosen or every row is. Deterministic given the rows and the seed.
+    The rows are put in strata by planner and outcome. The strata take turns, a
+    round visiting every planner once and each planner's outcomes in turn
+    (starting one further along for each next planner, so that even a sample
+    smaller than the strata sees several outcomes); each gives a random row of
+    its own (``seed``) until ``n`` are chosen or every row is. Deterministic
+    given the rows and the seed.
     """
     if n < 1:
         raise ValueError(f"sample: must be at least 1, got {n}")
-    strata: dict[tuple[str, str], list[str]] = {}
+    strata: dict[str, dict[str, list[str]]] = {}
     for row in rows:
-        strata.setdefault((row["planner"], _outcome(row)), []).append(row["run_id"])
+        by_outcome = strata.setdefault(row["planner"], {})
+        by_outcome.setdefault(outcome(row), []).append(row["run_id"])
     rng = random.Random(seed)
-    queues = []
-    for key in sorted(strata):
-        ids = sorted(set(strata[key]))
-        rng.shuffle(ids)
-        queues.append(ids)
+    queues: list[list[list[str]]] = []  # per planner, its outcomes' shuffled run ids
+    for j, planner in enumerate(sorted(strata)):
+        outcomes = sorted(strata[planner])
+        k = j % len(outcomes)
+        ids_by_outcome = []
+        for name in outcomes[k:] + outcomes[:k]:
+            ids = sorted(set(strata[planner][name]))
+            rng.shuffle(ids)
+            ids_by_outcome.append(ids)
+        queues.append(ids_by_outcome)
     chosen: list[str] = []
-    while len(chosen) < n and any(queues):
-        for queue in queues:
-            if queue and len(chosen) < n:
-                chosen.append(queue.pop())
+    next_outcome = [0] * len(queues)  # per planner, the outcome whose turn it is
+    while len(chosen) < n and any(any(q) for q in queues):
+        for j, planner_queues in enumerate(queues):
+            if len(chosen) == n:
+                break
+            m = len(planner_queues)
+            for step in range(m):
+                i = (next_outcome[j] + step) % m
+                if planner_queues[i]:
+                    chosen.append(planner_queues[i].pop())
+                    next_outcome[j] = i + 1
+                    break
     return chosen
 
 

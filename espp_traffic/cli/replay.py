@@ -73,19 +73,18 @@ def _one(folder: str, run_id: str, trace: Path) -> int:
 
 
 def _sample(folder: str, n: int, seed: int) -> int:
-    from espp_traffic.batch.replay import replay_sample
+    from espp_traffic.batch.replay import outcome, replay_sample
 
     with tempfile.TemporaryDirectory(prefix="espp-replay-") as tmp:
         results = replay_sample(folder, n, Path(tmp), seed=seed)
     bad = 0
     for result in results:
-        run_id = result.spec.run_id
-        outcome = "collision" if result.stored.get("collision") == "True" else "no collision"
+        what = f"{result.spec.run_id} ({result.spec.planner}, {outcome(result.stored)})"
         if result.matches:
-            print(f"OK   {run_id} ({result.spec.planner}, {outcome})")
+            print(f"OK   {what}")
         else:
             bad += 1
-            print(f"DIFF {run_id} ({result.spec.planner}, {outcome})")
+            print(f"DIFF {what}")
             _report_differences(result)
     print(f"{len(results) - bad} of {len(results)} replayed runs reproduce their rows")
     return 1 if bad else 0
