@@ -15,7 +15,7 @@ from __future__ import annotations
 import json
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 G_MPS2 = 9.81
 
@@ -23,6 +23,13 @@ Backend = Literal["harness", "sumo"]
 #: a cut-in generator's name; the registered ones: ``espp_traffic.sim.cutins.cutin_names()``
 CutinKind = str
 Status = Literal["ok", "error"]
+#: How a run ended: the loop's end conditions (``espp_traffic.loop.EndConditions``), or an
+#: error. Leaving the pavement does not end a run; it is the ``left_pavement`` column.
+EndReason = Literal["collision", "standstill", "time_limit", "error"]
+#: Columns a ``runs.csv`` written by an earlier version lacks; its readers take them as empty.
+LATER_COLUMNS = ("sumo_step_s",)
+#: Scenario fields only SUMO uses: a harness scenario must leave them at their defaults.
+SUMO_ONLY_FIELDS = ("network", "cutin", "traffic_vph", "sumo_step_s")
 
 
 class ScenarioParams(BaseModel):
@@ -79,6 +86,20 @@ class ScenarioParams(BaseModel):
     sumo_step_s: float = Field(0.1, gt=0.0, le=1.0, description="SUMO step (sumo backend)")
     planner_params: dict[str, float] = Field(default_factory=dict)
 
+    @model_validator(mode="after")
+    def _harness_takes_no_sumo_fields(self) -> ScenarioParams:
+        """The harness has no SUMO: a SUMO-only field away from its default is refused."""
+        if self.backend != "harness":
+            return self
+        for name in SUMO_ONLY_FIELDS:
+            value = getattr(self, name)
+            if value != type(self).model_fields[name].default:
+                raise ValueError(
+                    f"{name}: {value!r} needs the sumo backend; "
+                    "the harness (backend 'harness') has no SUMO"
+                )
+        return self
+
     @property
     def cutter_decel_resolved_mps2(self) -> float:
         """The cutter's deceleration: the given value, or ``mu g`` when it is None."""
@@ -123,11 +144,12 @@ class RunResult(BaseModel):
     shoulder_width_m: float
     reaction_time_s: float
     time_limit_s: float
+    sumo_step_s: float | None  # None only in a row of a file older than the column
     planner_params: str = "{}"  # the run's planner-parameter overrides, as a JSON object
     # status
     status: Status = "ok"
     error: str = ""
-    end_reason: str = ""  # collision | standstill | left_pavement | time_limit | error
+    end_reason: EndReason
     # outcome
     collision: bool = False
     collision_with: str = ""
