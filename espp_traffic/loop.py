@@ -37,7 +37,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from espp_traffic.geometry import Box, body_box, distance, overlap
-from espp_traffic.planning import Planner, StepRecord
+from espp_traffic.planning import CONTROL_PERIOD_S, Planner, StepRecord
 from espp_traffic.road import Road
 from espp_traffic.schema import EndReason, RunSpec
 from espp_traffic.types import Command, EgoState, ObstacleState
@@ -84,7 +84,7 @@ class Plant(Protocol):
 class LoopConfig:
     """Timing and end conditions of the closed loop."""
 
-    control_period_s: float = 0.01  # paper Table II, T_s
+    control_period_s: float = CONTROL_PERIOD_S  # paper Table II, T_s
     standstill_speed_mps: float = 0.1
     standstill_hold_s: float = 0.3
     max_wait_for_cutin_s: float = 30.0

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any, get_args
 
 from espp_traffic.planning import planner_names
-from espp_traffic.schema import Backend, CutinKind
+from espp_traffic.schema import Backend
 from espp_traffic.vehicle.params import VEHICLE_CLASSES
 
 
@@ -23,8 +23,10 @@ def backend_choices() -> list[str]:
 
 
 def cutin_choices() -> list[str]:
-    """The cut-in generators (``ScenarioParams.cutin``)."""
-    return list(get_args(CutinKind))
+    """The registered cut-in generators (``ScenarioParams.cutin``; plugins included)."""
+    from espp_traffic.sim.cutins import cutin_names
+
+    return list(cutin_names())
 
 
 def network_choices() -> list[str]:

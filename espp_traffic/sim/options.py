@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Literal
 
+from espp_traffic.control.mpc import CONTROL_PERIOD_S
 from espp_traffic.sim.connection import DRIVERS, Driver
 from espp_traffic.sim.traffic import TrafficParams
 
@@ -71,7 +72,7 @@ class SumoOptions:
         the run live in ``sumo-gui`` (``gui=True``).
     """
 
-    control_period_s: float = 0.01
+    control_period_s: float = CONTROL_PERIOD_S  # paper Table II, T_s
     fcd_file: Path | None = None
     takeover_time_s: float = 1.0
     takeover_distance_m: float | None = None
