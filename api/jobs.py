@@ -52,6 +52,7 @@ from typing import Any
 
 from api.core.config import Settings
 from api.store import JobRecord, JobStore
+from espp_traffic.batch.sink import read_runs
 from espp_traffic.batch.spec import BatchSpec, parse_spec
 
 log = logging.getLogger("espp_traffic.api")
@@ -84,11 +85,15 @@ def job_dir(settings: Settings, job_id: str) -> Path:
 
 
 def count_rows(out_dir: Path) -> tuple[int, int]:
-    """``(rows, rows with status = error)`` of ``out_dir/runs.csv`` (0, 0 when absent)."""
-    from espp_traffic.batch.sink import read_rows
+    """``(runs, runs with status = error)`` of ``out_dir/runs.csv`` (0, 0 when absent).
 
-    rows = read_rows(out_dir)
-    return len(rows), sum(r.get("status") != "ok" for r in rows)
+    Raises
+    ------
+    ValueError
+        When the batch layer's reader refuses the file.
+    """
+    runs = read_runs(out_dir)
+    return len(runs), int((runs["status"] != "ok").sum())
 
 
 def _default_run_batch() -> RunBatch:
@@ -257,7 +262,11 @@ class JobRunner:
         except Exception as exc:
             log.exception("job %s failed", job.id)
             error = f"{type(exc).__name__}: {exc}"[:2000]
-        done, failed = count_rows(out) if out.is_dir() else (0, 0)
+        try:
+            done, failed = count_rows(out) if out.is_dir() else (0, 0)
+        except ValueError as exc:  # runs.csv became unreadable: the job cannot be counted
+            done, failed = 0, 0
+            error = error or f"{type(exc).__name__}: {exc}"[:2000]
         total = job.runs_total
         if error is None and done < total and timed_out:
             error = f"the job passed its time limit of {limit_s:g} s (job_time_limit_s)"

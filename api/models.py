@@ -6,9 +6,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from api.store import JobRecord
-
-JobStatusName = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+from api.store import JobRecord, JobStatus
 
 
 class PresetRef(BaseModel):
@@ -74,7 +72,7 @@ class JobPublic(BaseModel):
 
     id: str
     name: str
-    status: JobStatusName
+    status: JobStatus
     spec_hash: str = Field(description="sha256 of the canonical spec (espp_traffic.batch)")
     created_at: str
     started_at: str | None

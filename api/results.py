@@ -9,8 +9,11 @@ folder is only ever written by the batch layer and the job runner. A snapshot
 is rebuilt only when ``runs.csv`` has grown, so repeated requests cost a file
 read.
 
-JSON forms are the CSV files read by pandas, one object per row (empty
-fields are ``null``; ``True``/``False`` are booleans).
+The JSON form of ``runs.csv`` is the batch layer's typed reading of it
+(:func:`espp_traffic.batch.sink.read_runs`), one object per run: values typed
+as ``RunResult`` declares them, an empty optional field ``null``, the first row
+of a duplicated run id. The JSON forms of ``summary.csv`` and
+``comparison.csv`` are the files read by pandas (empty fields ``null``).
 
 Traces are replayed: the run's ``RunSpec`` is rebuilt from the job's spec
 (``espp_traffic.batch.expand``), run again with ``trace=True`` in a worker
@@ -22,6 +25,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import os
 import shutil
 import threading
@@ -36,7 +40,15 @@ import pandas as pd
 from api.core.config import Settings
 from api.jobs import job_dir
 from api.store import JobRecord
-from espp_traffic.batch.sink import COMPARISON_CSV, MANIFEST_JSON, RUNS_CSV, SUMMARY_CSV
+from dashboards.build import build_dashboard
+from espp_traffic.batch.sink import (
+    COMPARISON_CSV,
+    MANIFEST_JSON,
+    RUNS_CSV,
+    SUMMARY_CSV,
+    read_runs,
+    runs_columns,
+)
 
 #: a run id (``espp_traffic.schema.RunSpec.run_id``), not starting with a dot
 RUN_ID_PATTERN = r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}$"
@@ -57,10 +69,6 @@ class NoTrace(Exception):
     """The replayed run produced no trace (it ended in an error)."""
 
 
-class DashboardUnavailable(Exception):
-    """``dashboards.build`` cannot be imported."""
-
-
 def complete_lines(path: Path) -> bytes:
     """The file's bytes up to its last newline (a row being appended is left out)."""
     try:
@@ -73,8 +81,6 @@ def complete_lines(path: Path) -> bytes:
 
 
 def empty_runs_csv() -> bytes:
-    from espp_traffic.batch.sink import runs_columns
-
     return (",".join(runs_columns()) + "\n").encode()
 
 
@@ -82,6 +88,21 @@ def runs_csv(settings: Settings, job: JobRecord) -> bytes:
     """The job's ``runs.csv`` (its complete lines; a header alone before the first run)."""
     data = complete_lines(job_dir(settings, job.id) / RUNS_CSV)
     return data or empty_runs_csv()
+
+
+def runs_records(settings: Settings, job: JobRecord) -> list[dict[str, Any]]:
+    """The job's runs as JSON-ready objects (typed by the batch layer's reader).
+
+    Raises
+    ------
+    ValueError
+        When the reader refuses ``runs.csv`` (it names the run id and column).
+    """
+    frame = read_runs(job_dir(settings, job.id))
+    return [
+        {k: None if isinstance(v, float) and math.isnan(v) else v for k, v in row.items()}
+        for row in frame.to_dict(orient="records")
+    ]
 
 
 def csv_to_records(data: bytes) -> list[dict[str, Any]]:
@@ -188,15 +209,9 @@ def dashboard_html(settings: Settings, job: JobRecord) -> bytes:
 
     Raises
     ------
-    DashboardUnavailable
-        When ``dashboards.build.build_dashboard`` cannot be imported.
     ValueError
         When the dashboard builder refuses the folder (it names the problem).
     """
-    try:
-        from dashboards.build import build_dashboard
-    except ImportError as exc:
-        raise DashboardUnavailable(f"the dashboard builder is not available: {exc}") from exc
     with _job_lock(job.id):
         snap = snapshot(settings, job)
         page = snap.path / "dashboard.html"

@@ -22,11 +22,13 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
+#: the states of a job (the one definition: the models and the routes use it)
 JobStatus = Literal["queued", "running", "succeeded", "failed", "cancelled"]
-JOB_STATUSES: tuple[str, ...] = ("queued", "running", "succeeded", "failed", "cancelled")
-TERMINAL: frozenset[str] = frozenset({"succeeded", "failed", "cancelled"})
+JOB_STATUSES: tuple[JobStatus, ...] = get_args(JobStatus)
+#: the states a job never leaves
+TERMINAL: frozenset[JobStatus] = frozenset({"succeeded", "failed", "cancelled"})
 #: a job id: 32 lowercase hex digits (a UUID4 without dashes)
 JOB_ID_PATTERN = r"^[0-9a-f]{32}$"
 

@@ -5,10 +5,9 @@ contract, ``docs/results-schema.md``):
 
 - ``runs.csv`` (required): one row per run, columns ``RunResult.columns()``
   plus ``scenario_index``;
-- ``summary.csv`` and ``comparison.csv``: required, unless the batch layer's
-  ``espp_traffic.batch.stats.write_statistics`` is importable, in which case a
-  missing file is recomputed from ``runs.csv`` in a scratch folder (the results
-  folder itself is never written to);
+- ``summary.csv`` and ``comparison.csv``: a missing file is recomputed from
+  ``runs.csv`` with the batch layer's ``write_statistics`` in a scratch folder
+  (the results folder itself is never written to);
 - ``manifest.json`` (optional): batch name, planner order, swept parameters,
   versions;
 - ``traces/<run_id>.csv`` (optional): time series of single runs.
@@ -40,9 +39,10 @@ Choices made here (the contract is silent):
   ``runs.csv`` holding more than one distinct value.
 - The paper's table (planner x ego speed) is shown when the manifest's name is
   ``paper`` or every (planner, ego speed) pair holds exactly one scenario.
-- Road geometry for the run explorer: the lane widths come from the manifest
-  spec's ``lane_widths_m`` (top level or under ``road``) when it has one, else
-  the paper's two 4 m lanes; the shoulder is each run's ``shoulder_width_m``.
+- Road geometry for the run explorer: the lane widths of the run's network
+  (its ``network`` column), from the manifest's ``roads`` or, for a folder
+  written before manifests recorded them, from the network itself; the
+  shoulder is each run's ``shoulder_width_m``.
 - Traces are embedded for at most ``MAX_TRACES`` runs (in ``runs.csv`` order),
   thinned to at most ``MAX_TRACE_STEPS`` time steps each and rounded to
   ``TRACE_DECIMALS`` decimals, to keep the page small.
@@ -54,15 +54,12 @@ import argparse
 import contextlib
 import datetime as _dt
 import html
-import importlib
 import itertools
 import json
 import math
 import os
 import shutil
 import tempfile
-import types
-import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -71,8 +68,10 @@ import pandas as pd
 import plotly
 import plotly.offline
 
-from espp_traffic.batch.stats import CONTINUOUS_METRICS
-from espp_traffic.schema import RunResult, ScenarioParams
+from espp_traffic.batch import sink
+from espp_traffic.batch.sink import RUNS_CSV
+from espp_traffic.batch.stats import QUANTILES, write_statistics
+from espp_traffic.schema import RunResult, ScenarioParams, metric_columns
 
 ColumnKind = Literal["str", "int", "float", "bool"]
 
@@ -82,20 +81,6 @@ MAX_TRACES = 200
 MAX_TRACE_STEPS = 1500
 TRACE_DECIMALS = 4
 DEFAULT_LANE_WIDTHS_M = (4.0, 4.0)
-
-#: The distributions shown per planner.
-DISTRIBUTION_METRICS = (
-    "time_to_stop_s",
-    "stop_y_m",
-    "max_abs_steer_rad",
-    "max_abs_lat_accel_mps2",
-    "tyre_saturation_s",
-    "min_ttc_s",
-    "planner_step_p50_ms",
-)
-
-#: Continuous metrics whose quantiles ``summary.csv`` carries.
-SUMMARY_METRICS = CONTINUOUS_METRICS
 
 SUMMARY_KINDS: dict[str, ColumnKind] = {
     "planner": "str",
@@ -111,7 +96,7 @@ SUMMARY_KINDS: dict[str, ColumnKind] = {
     "safe_stop_rate": "float",
     "safe_stop_ci_low": "float",
     "safe_stop_ci_high": "float",
-    **{f"{m}_{q}": "float" for m in SUMMARY_METRICS for q in ("p05", "p50", "p95")},
+    **{f"{m}_{q}": "float" for m in metric_columns() for q in QUANTILES},
 }
 
 COMPARISON_KINDS: dict[str, ColumnKind] = {
@@ -155,38 +140,6 @@ _UNITS = (  # longest suffix first
 
 _TRUE = {"true", "1", "yes"}
 _FALSE = {"false", "0", "no"}
-
-
-def _kind_of(annotation: Any) -> tuple[ColumnKind, bool]:
-    """Column kind and nullability of a pydantic field annotation."""
-    args = typing.get_args(annotation)
-    origin = typing.get_origin(annotation)
-    nullable = False
-    if origin in (typing.Union, types.UnionType):
-        nullable = type(None) in args
-        inner = [a for a in args if a is not type(None)]
-        annotation = inner[0]
-        origin = typing.get_origin(annotation)
-    if origin is Literal or annotation is str:
-        return "str", nullable
-    if annotation is bool:
-        return "bool", nullable
-    if annotation is int:
-        return "int", nullable
-    if annotation is float:
-        return "float", nullable
-    raise TypeError(f"unsupported column type {annotation!r}")  # pragma: no cover
-
-
-def run_column_kinds() -> dict[str, tuple[ColumnKind, bool]]:
-    """The columns of ``runs.csv`` with their kind and nullability.
-
-    Exactly ``RunResult.columns()`` (from the shared schema) followed by
-    ``scenario_index``.
-    """
-    kinds = {name: _kind_of(f.annotation) for name, f in RunResult.model_fields.items()}
-    kinds["scenario_index"] = ("int", False)
-    return kinds
 
 
 def scenario_parameter_columns() -> list[str]:
@@ -281,30 +234,24 @@ def _parse_cell(cell: str, kind: ColumnKind, nullable: bool) -> Any:
     raise ValueError(cell)
 
 
-def read_runs(path: Path) -> dict[str, list[Any]]:
-    """Read and check ``runs.csv``; returns the typed columns.
+def read_runs(results_dir: Path) -> dict[str, list[Any]]:
+    """``runs.csv`` of ``results_dir`` through the batch layer's one reader
+    (:func:`espp_traffic.batch.sink.read_runs`: typed from ``RunResult``, the first
+    row of a duplicate run id kept), as column lists.
 
     Raises
     ------
     ValueError
-        If the file is missing or empty, has unknown or missing columns, a cell
-        of the wrong type, a ``status`` other than ``ok``/``error``, or a
-        duplicate ``run_id``.
+        If the file is missing or holds no row, or the batch layer's reader
+        refuses it (naming the run id and the column).
     """
-    kinds = run_column_kinds()
-    frame = _read_csv_text(path)
-    _check_columns(path, frame, list(kinds))
-    cols = _convert(path, frame, kinds)
-    bad = sorted({s for s in cols["status"] if s not in ("ok", "error")})
-    if bad:
-        raise ValueError(f"{path}: column status: unknown value(s) {', '.join(bad)}")
-    counts = pd.Series(cols["run_id"]).value_counts()
-    dupes = sorted(counts[counts > 1].index)
-    if dupes:
-        raise ValueError(f"{path}: column run_id: duplicate value(s) {', '.join(dupes[:5])}")
-    if any(p == "" for p in cols["planner"]):
-        raise ValueError(f"{path}: column planner: empty value")
-    return cols
+    path = results_dir / RUNS_CSV
+    if not path.is_file():
+        raise ValueError(f"{path}: required file is missing")
+    frame = sink.read_runs(results_dir)
+    if frame.empty:
+        raise ValueError(f"{path}: the file is empty (no rows)")
+    return {c: frame[c].tolist() for c in frame.columns}
 
 
 def _read_table(
@@ -349,6 +296,8 @@ def read_manifest(path: Path) -> dict[str, Any] | None:
     for key, typ in (("swept", list), ("planners", list), ("name", str)):
         if key in manifest and not isinstance(manifest[key], typ):
             raise ValueError(f"{path}: field {key} must be a {typ.__name__}")
+    if "roads" in manifest:
+        _check_roads(path, manifest["roads"])
     return manifest
 
 
@@ -365,14 +314,6 @@ def read_trace(path: Path) -> dict[str, list[Any]]:
 
 def _recompute_statistics(results_dir: Path) -> tuple[Path, Path]:
     """Write summary.csv/comparison.csv with the batch layer into a scratch folder."""
-    try:
-        stats = importlib.import_module("espp_traffic.batch.stats")
-        write_statistics = stats.write_statistics
-    except (ImportError, AttributeError):
-        raise ValueError(
-            f"{results_dir}: summary.csv or comparison.csv is missing, and "
-            "espp_traffic.batch.stats.write_statistics is not available to recompute them"
-        ) from None
     scratch = Path(tempfile.mkdtemp(prefix="espp-dashboard-stats-"))
     for name in ("runs.csv", "manifest.json"):
         if (results_dir / name).is_file():
@@ -525,16 +466,45 @@ def statistics_consistent(
     return problems
 
 
-def lane_widths(manifest: dict[str, Any] | None) -> list[float]:
-    """Lane widths for drawing: the manifest spec's ``lane_widths_m``, else 2 x 4 m."""
-    spec = (manifest or {}).get("spec")
-    if isinstance(spec, dict):
-        for holder in (spec, spec.get("road")):
-            if isinstance(holder, dict) and isinstance(holder.get("lane_widths_m"), list):
-                widths = holder["lane_widths_m"]
-                if widths and all(isinstance(w, int | float) and w > 0 for w in widths):
-                    return [float(w) for w in widths]
-    return list(DEFAULT_LANE_WIDTHS_M)
+def lane_widths(
+    runs: dict[str, list[Any]], manifest: dict[str, Any] | None
+) -> tuple[dict[str, list[float]], list[str]]:
+    """Lane widths (right to left) of each network the runs ran on, and notes.
+
+    From the manifest's ``roads`` (the batch layer records the road of every
+    network of the spec); for a network it does not hold (a folder written
+    before manifests recorded roads) read from the network itself
+    (:func:`espp_traffic.batch.sink.network_road`); a network known to neither
+    is drawn as the paper's two 4 m lanes, with a note saying so.
+    """
+    recorded = (manifest or {}).get("roads") or {}
+    widths: dict[str, list[float]] = {}
+    notes: list[str] = []
+    for network in dict.fromkeys(runs["network"]):
+        if network in recorded:
+            widths[network] = [float(w) for w in recorded[network]["lane_widths_m"]]
+            continue
+        try:
+            widths[network] = sink.network_road(network)["lane_widths_m"]
+        except ValueError:
+            widths[network] = list(DEFAULT_LANE_WIDTHS_M)
+            notes.append(f"network {network}: road unknown, drawn as two 4 m lanes")
+    return widths, notes
+
+
+def _check_roads(path: Path, roads: Any) -> None:
+    if not isinstance(roads, dict):
+        raise ValueError(f"{path}: field roads must be a dict")
+    for name, road in roads.items():
+        w = road.get("lane_widths_m") if isinstance(road, dict) else None
+        if not (
+            isinstance(w, list)
+            and w
+            and all(isinstance(x, int | float) and not isinstance(x, bool) and x > 0 for x in w)
+        ):
+            raise ValueError(
+                f"{path}: field roads.{name}.lane_widths_m must be a list of positive numbers"
+            )
 
 
 def _thin_trace(cols: dict[str, list[Any]]) -> dict[str, list[Any]]:
@@ -569,7 +539,7 @@ class DashboardData:
     swept: list[str]
     bins: dict[str, dict[str, Any]]
     paper_table: bool
-    lane_widths_m: list[float]
+    lane_widths_m: dict[str, list[float]]  # per network
     traces: dict[str, dict[str, list[Any]]]
     stale: list[str]
     notes: list[str] = field(default_factory=list)
@@ -596,7 +566,7 @@ class DashboardData:
                 "notes": self.notes,
                 "meta": self.meta,
                 "labels": labels,
-                "metrics": list(DISTRIBUTION_METRICS),
+                "metrics": metric_columns(),
             }
         )
 
@@ -625,7 +595,7 @@ def load_results(results_dir: Path) -> DashboardData:
     if not results_dir.is_dir():
         raise ValueError(f"{results_dir}: results folder does not exist")
     manifest = read_manifest(results_dir / "manifest.json")
-    runs = read_runs(results_dir / "runs.csv")
+    runs = read_runs(results_dir)
     n_planners = len(set(runs["planner"]))
 
     summary_path = results_dir / "summary.csv"
@@ -679,6 +649,8 @@ def load_results(results_dir: Path) -> DashboardData:
             if key in manifest:
                 meta[key] = manifest[key]
     title = str((manifest or {}).get("name") or results_dir.resolve().name)
+    roads, road_notes = lane_widths(runs, manifest)
+    notes.extend(road_notes)
     return DashboardData(
         title=title,
         runs=runs,
@@ -688,7 +660,7 @@ def load_results(results_dir: Path) -> DashboardData:
         swept=swept,
         bins=bins,
         paper_table=is_paper_table(runs, manifest),
-        lane_widths_m=lane_widths(manifest),
+        lane_widths_m=roads,
         traces=traces,
         stale=statistics_consistent(runs, planners, summary, comparison),
         notes=notes,

@@ -442,7 +442,7 @@ function renderRun(runId) {
   const x0 = minOf(xs);
   const x1 = maxOf(xs);
   const edges = [0];
-  for (const w of D.lane_widths_m) edges.push(edges[edges.length - 1] + w);
+  for (const w of D.lane_widths_m[row.network]) edges.push(edges[edges.length - 1] + w);
   const sw = isNum(row.shoulder_width_m) ? row.shoulder_width_m : 0;
   const ys = rows.map((r) => r.y_m).filter(isNum);
   const lowY = minOf(ys, -sw);

@@ -13,7 +13,8 @@ checks that document against these models.
 from __future__ import annotations
 
 import json
-from typing import Literal
+from dataclasses import dataclass
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -91,6 +92,19 @@ class RunSpec(BaseModel):
     scenario: ScenarioParams = Field(default_factory=ScenarioParams)
 
 
+@dataclass(frozen=True, slots=True)
+class Metric:
+    """Marks a ``RunResult`` field as a continuous metric of a run.
+
+    ``summary.csv`` carries the quantiles of every metric and the dashboard draws
+    its distribution per planner, both in ``rank`` order (0, 1, 2, ...): a new
+    metric takes the next free rank, so the columns of existing files keep their
+    places. Use as ``name: Annotated[float | None, Metric(rank)] = None``.
+    """
+
+    rank: int
+
+
 class RunResult(BaseModel):
     """One row of ``runs.csv``: identity, scenario, outcome, metrics, cost."""
 
@@ -129,30 +143,30 @@ class RunResult(BaseModel):
     sumo_collision: bool | None = None
     safe_stop: bool = False
     stop_x_m: float | None = None
-    stop_y_m: float | None = None
+    stop_y_m: Annotated[float | None, Metric(1)] = None
     left_pavement: bool = False
-    time_to_stop_s: float | None = None
+    time_to_stop_s: Annotated[float | None, Metric(0)] = None
     # the paper's metrics
-    avg_curvature_1pm: float | None = None
-    response_time_s: float | None = None
+    avg_curvature_1pm: Annotated[float | None, Metric(7)] = None
+    response_time_s: Annotated[float | None, Metric(8)] = None
     espp_triggered: bool = False
     trigger_time_s: float | None = None
     # dynamics
-    max_abs_steer_rad: float | None = None
+    max_abs_steer_rad: Annotated[float | None, Metric(2)] = None
     max_abs_steer_rate_radps: float | None = None
     max_abs_heading_rad: float | None = None
-    max_abs_lat_accel_mps2: float | None = None
+    max_abs_lat_accel_mps2: Annotated[float | None, Metric(3)] = None
     max_abs_sideslip_rad: float | None = None
-    tyre_saturation_s: float | None = None
+    tyre_saturation_s: Annotated[float | None, Metric(4)] = None
     # safety
-    min_ttc_s: float | None = None
-    min_distance_m: float | None = None
+    min_ttc_s: Annotated[float | None, Metric(5)] = None
+    min_distance_m: Annotated[float | None, Metric(6)] = None
     # cut-in severity
     cutin_gap_m: float | None = None
     cutin_ttc_s: float | None = None
     cutin_peak_lat_speed_mps: float | None = None
     # cost
-    planner_step_p50_ms: float | None = None
+    planner_step_p50_ms: Annotated[float | None, Metric(9)] = None
     planner_step_p99_ms: float | None = None
     planner_step_max_ms: float | None = None
     sim_time_s: float | None = None
@@ -161,6 +175,37 @@ class RunResult(BaseModel):
     @classmethod
     def columns(cls) -> list[str]:
         return list(cls.model_fields)
+
+
+def metric_columns() -> list[str]:
+    """The ``RunResult`` fields marked :class:`Metric`, in rank order.
+
+    The one list of continuous metrics: the statistics (``summary.csv``
+    quantiles) and the dashboard (distributions) read it from here.
+
+    Raises
+    ------
+    ValueError
+        If two fields share a rank, the ranks are not ``0, 1, ..., n - 1``, or a
+        metric is not an optional number.
+    """
+    marked: dict[int, str] = {}
+    for name, info in RunResult.model_fields.items():
+        for meta in info.metadata:
+            if not isinstance(meta, Metric):
+                continue
+            if info.annotation != float | None:
+                raise ValueError(f"RunResult.{name}: a metric must be float | None")
+            if meta.rank in marked:
+                raise ValueError(
+                    f"RunResult.{name}: metric rank {meta.rank} is taken by {marked[meta.rank]}"
+                )
+            marked[meta.rank] = name
+    if sorted(marked) != list(range(len(marked))):
+        raise ValueError(
+            f"RunResult: metric ranks must be 0..{len(marked) - 1}, got {sorted(marked)}"
+        )
+    return [marked[rank] for rank in range(len(marked))]
 
 
 def scenario_columns(spec: RunSpec) -> dict[str, object]:

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Install headless Chromium and its WebDriver (Debian packages `chromium` and
 # `chromium-driver`) for the dashboard's browser tests, when they are missing.
-# Needs root; non-interactive. Does nothing when both binaries are present.
+# Needs root; non-interactive. Does nothing when both binaries are present; exits
+# non-zero when they are missing and cannot be installed (scripts/test.sh then stops).
 set -euo pipefail
 if [ -x /usr/bin/chromium ] && [ -x /usr/bin/chromedriver ]; then
   exit 0
@@ -16,3 +17,4 @@ apt-get update -q
 apt-get install -y -q chromium chromium-driver
 /usr/bin/chromium --version
 /usr/bin/chromedriver --version
+[ -x /usr/bin/chromium ] && [ -x /usr/bin/chromedriver ]

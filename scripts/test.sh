@@ -3,8 +3,12 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
-# headless Chromium for the dashboard's browser tests (Debian packages; needs root)
-bash scripts/install-browser.sh || echo "warning: Chromium not installed; browser tests will be skipped" >&2
+# headless Chromium for the dashboard's browser tests (Debian packages; needs root);
+# the browser tests fail without it, so a browser that cannot be installed stops the run
+if ! bash scripts/install-browser.sh; then
+  echo "error: Chromium could not be installed; the browser tests need it" >&2
+  exit 1
+fi
 .venv/bin/ruff check .
 .venv/bin/ruff format --check .
 .venv/bin/mypy

@@ -36,8 +36,8 @@ from api.deps import (
     wants_csv,
 )
 from api.jobs import count_runs
-from api.models import JobCreate, JobList, JobPublic, JobStatusName, PresetRef
-from api.store import IdempotencyConflict, QueueFull
+from api.models import JobCreate, JobList, JobPublic, PresetRef
+from api.store import IdempotencyConflict, JobStatus, QueueFull
 from espp_traffic.batch.sink import COMPARISON_CSV, SUMMARY_CSV
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"], dependencies=[Depends(require_token)])
@@ -170,7 +170,7 @@ def create_job(
 @router.get("", response_model=JobList, summary="List jobs, newest first")
 def list_jobs(
     store: StoreDep,
-    status_: Annotated[JobStatusName | None, Query(alias="status")] = None,
+    status_: Annotated[JobStatus | None, Query(alias="status")] = None,
     limit: Annotated[int, Query(ge=1, le=100)] = 20,
     offset: Annotated[int, Query(ge=0, le=10_000_000)] = 0,
 ) -> JobList:
@@ -214,12 +214,21 @@ def _table(request: Request, fmt: str | None, data: bytes, filename: str) -> Res
 
 
 @router.get(
-    "/{job_id}/runs", summary="runs.csv: one row per finished run", responses=_TABLE_RESPONSES
+    "/{job_id}/runs",
+    summary="runs.csv: one row per finished run",
+    responses={**_TABLE_RESPONSES, 409: {"description": "runs.csv cannot be read (named)"}},
 )
 def get_runs(
     job: JobDep, settings: SettingsDep, request: Request, format: Format = None
 ) -> Response:
-    return _table(request, format, results.runs_csv(settings, job), "runs.csv")
+    if wants_csv(request, format):
+        return _table(request, format, results.runs_csv(settings, job), "runs.csv")
+    try:
+        return JSONResponse(results.runs_records(settings, job))
+    except ValueError as exc:
+        raise HTTPException(
+            status.HTTP_409_CONFLICT, detail=f"runs.csv of job {job.id} is unreadable: {exc}"
+        ) from None
 
 
 @router.get(
@@ -371,14 +380,12 @@ def cancel_job(job: JobDep, store: StoreDep) -> JobPublic:
     response_class=Response,
     responses={
         200: {"content": {"text/html": {}}, "description": "one self-contained page"},
-        503: {"description": "the dashboard builder is not installed"},
+        409: {"description": "no dashboard yet (the job has no runs)"},
     },
 )
 def get_dashboard(job: JobDep, settings: SettingsDep) -> Response:
     try:
         page = results.dashboard_html(settings, job)
-    except results.DashboardUnavailable as exc:
-        raise HTTPException(status.HTTP_503_SERVICE_UNAVAILABLE, detail=str(exc)) from None
     except ValueError as exc:
         raise HTTPException(
             status.HTTP_409_CONFLICT, detail=f"no dashboard for job {job.id} yet: {exc}"

@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from espp_traffic.batch.stats import load_runs, wilson_interval
+from espp_traffic.batch.sink import read_runs
+from espp_traffic.batch.stats import wilson_interval
 
 
 def rate(flags: pd.Series) -> str:
@@ -49,7 +50,7 @@ def outer_edge_overshoot(trace: pd.DataFrame, shoulder_width_m: float) -> float:
 
 
 def main(out_dir: Path) -> None:
-    runs = load_runs(out_dir)
+    runs = read_runs(out_dir)
     ok = runs[runs["status"] == "ok"]
     print(f"{len(runs)} runs, {len(ok)} ok, {len(runs) - len(ok)} not ok")
     e = ok[ok["planner"] == "espp_apf"]

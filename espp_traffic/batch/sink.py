@@ -9,6 +9,31 @@ spec is refused with both spec hashes named.
 Values are written so that they read back exactly: floats as Python's
 shortest round-trip ``repr``, ``None`` as an empty field, booleans as
 ``True``/``False``.
+
+Reading ``runs.csv``
+--------------------
+:func:`read_runs` (typed) and :func:`read_rows` (the cells as written) are the
+one reader of the file: the statistics, the dashboard, the service and resume
+all go through them, so they agree on every row.
+
+* A half-written last line (a batch killed during a write) is not a row: it is
+  left out, and resume runs that run again.
+* Columns are typed from ``RunResult``: ``str`` as written (a ``Literal``
+  field must hold one of its values), ``bool`` from ``True``/``False``, ``int``
+  and ``float`` as numbers, an empty cell ``None`` (NaN in a float column)
+  where the field is optional. A cell that does not parse is a ``ValueError``
+  naming the file, the run id and the column: the file was changed by hand or
+  by another program, and every reader (resume included) refuses it rather
+  than guess.
+* A duplicate run id: the first row wins and later ones are left out. The
+  executor never writes a run id twice (resume skips the ids already there);
+  two batches writing into one folder at once can, and then the first row is
+  the one every later session saw as done. Runs are deterministic, so the rows
+  agree on everything but the wall-clock columns.
+* A file written before a column existed loads: the missing column takes the
+  field's default (a column without a default is an error). A column this
+  version does not know is an error. Appending (resume) needs the exact
+  columns of this version.
 """
 
 from __future__ import annotations
@@ -16,15 +41,27 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import platform
+import types
+import typing
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
+
+from pydantic_core import PydanticUndefined
 
 from espp_traffic import __version__
-from espp_traffic.batch.spec import BatchSpec, canonical_json, spec_hash, swept_parameters
-from espp_traffic.schema import RunResult
+from espp_traffic.batch.spec import (
+    BatchSpec,
+    Choice,
+    canonical_json,
+    spec_hash,
+    swept_parameters,
+)
+from espp_traffic.schema import RunResult, ScenarioParams
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -42,6 +79,7 @@ MANIFEST_KEYS = (
     "n_runs",
     "planners",
     "swept",
+    "roads",
     "versions",
     "created_utc",
 )
@@ -95,6 +133,41 @@ def versions() -> dict[str, str]:
     }
 
 
+def spec_networks(spec: BatchSpec) -> list[str]:
+    """The networks the runs of ``spec`` can run on (its ``network`` entry's values, or
+    the ``ScenarioParams`` default), in the spec's order."""
+    entry = spec.scenario.get("network", ScenarioParams.model_fields["network"].default)
+    values = entry.values if isinstance(entry, Choice) else entry
+    return list(dict.fromkeys(map(str, values if isinstance(values, list) else [values])))
+
+
+def network_road(network: str) -> dict[str, list[float]]:
+    """The travel lanes of a network as the manifest records them:
+    ``{"lane_widths_m": [...]}`` (right to left), read from the network file.
+
+    Raises
+    ------
+    ValueError
+        When ``network`` names no network (the message names it).
+    """
+    from espp_traffic.sim.network import road_from_network
+
+    road, _ = road_from_network(network)
+    return {"lane_widths_m": [float(w) for w in road.lane_widths_m]}
+
+
+def spec_roads(spec: BatchSpec) -> dict[str, dict[str, list[float]]]:
+    """``manifest["roads"]``: :func:`network_road` of each of :func:`spec_networks`; a
+    network without a road is left out (its runs end in error rows that name it)."""
+    roads = {}
+    for name in spec_networks(spec):
+        try:
+            roads[name] = network_road(name)
+        except ValueError:
+            continue
+    return roads
+
+
 def build_manifest(spec: BatchSpec, n_runs: int) -> dict[str, Any]:
     return {
         "name": spec.name,
@@ -104,6 +177,7 @@ def build_manifest(spec: BatchSpec, n_runs: int) -> dict[str, Any]:
         "n_runs": n_runs,
         "planners": list(spec.planners),
         "swept": swept_parameters(spec),
+        "roads": spec_roads(spec),
         "versions": versions(),
         "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
     }
@@ -130,8 +204,9 @@ def open_results_dir(out_dir: Path, spec: BatchSpec, n_runs: int) -> set[str]:
     Raises
     ------
     ValueError
-        If the folder holds another spec's runs (both hashes are named), or a
-        ``runs.csv`` without a manifest or with other columns.
+        If the folder holds another spec's runs (both hashes are named), a
+        ``runs.csv`` without a manifest or with other columns, or a row
+        :func:`read_rows` refuses.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -155,16 +230,15 @@ def open_results_dir(out_dir: Path, spec: BatchSpec, n_runs: int) -> set[str]:
         return set()
     _repair_tail(runs_path)
     with runs_path.open(newline="", encoding="utf-8") as fh:
-        reader = csv.reader(fh)
-        header = next(reader, None)
-        if header is None:
-            return set()
-        if header != runs_columns():
-            raise ValueError(
-                f"out: {runs_path} has other columns than this version writes "
-                f"(see docs/results-schema.md)"
-            )
-        return {row[0] for row in reader if row}
+        header = next(csv.reader(fh), None)
+    if header is None:
+        return set()
+    if header != runs_columns():
+        raise ValueError(
+            f"out: {runs_path} has other columns than this version writes "
+            f"(see docs/results-schema.md)"
+        )
+    return {row["run_id"] for row in read_rows(out_dir)}
 
 
 class RunsWriter:
@@ -207,13 +281,166 @@ def write_trace(out_dir: Path, run_id: str, trace: pd.DataFrame, path: Path | No
     return target
 
 
-def read_rows(out_dir: Path) -> list[dict[str, str]]:
-    """``runs.csv`` as a list of string dicts (exactly what was written)."""
+def _complete_text(path: Path) -> str:
+    """The file's text up to its last newline (a half-written last line left out)."""
+    text = path.read_text(encoding="utf-8")
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    return text
+
+
+ColumnKind = Literal["str", "bool", "int", "float"]
+
+
+@dataclass(frozen=True, slots=True)
+class ColumnType:
+    """How one ``runs.csv`` column reads: its kind, whether it may be empty, the
+    values a ``Literal`` field allows (empty: any), the text of its default."""
+
+    kind: ColumnKind
+    nullable: bool
+    choices: tuple[str, ...] = ()
+    default: str | None = None  # None: the column is required
+
+
+def _column_type(annotation: Any, default: Any) -> ColumnType:
+    nullable = False
+    if typing.get_origin(annotation) in (typing.Union, types.UnionType):
+        args = typing.get_args(annotation)
+        nullable = type(None) in args
+        (annotation,) = [a for a in args if a is not type(None)]
+    text = None if default is PydanticUndefined else format_value(default)
+    if typing.get_origin(annotation) is Literal:
+        return ColumnType("str", nullable, tuple(map(str, typing.get_args(annotation))), text)
+    for kind, py_type in (("str", str), ("bool", bool), ("int", int), ("float", float)):
+        if annotation is py_type:
+            return ColumnType(kind, nullable, (), text)  # type: ignore[arg-type]
+    raise TypeError(f"RunResult: unsupported column type {annotation!r}")
+
+
+def column_types() -> dict[str, ColumnType]:
+    """The columns of ``runs.csv`` (:func:`runs_columns` order) and how each reads."""
+    out = {
+        name: _column_type(info.annotation, info.default)
+        for name, info in RunResult.model_fields.items()
+    }
+    out["scenario_index"] = ColumnType("int", False)
+    return out
+
+
+_TRUE = frozenset({"true", "1"})
+_FALSE = frozenset({"false", "0"})
+
+
+def _parse_cell(cell: str, col: ColumnType) -> Any:
+    """The typed value of one cell; ``ValueError`` (with what was expected) if it does
+    not parse."""
+    if cell == "" and (col.nullable or (col.kind == "str" and not col.choices)):
+        return None if col.nullable else ""
+    if col.kind == "str":
+        if col.choices and cell not in col.choices:
+            raise ValueError(f"one of {', '.join(col.choices)}")
+        return cell
+    if col.kind == "bool":
+        low = cell.strip().lower()
+        if low in _TRUE:
+            return True
+        if low in _FALSE:
+            return False
+        raise ValueError("True or False")
+    try:
+        return int(cell) if col.kind == "int" else float(cell)
+    except ValueError:
+        raise ValueError("an integer" if col.kind == "int" else "a number") from None
+
+
+def _read_checked(out_dir: Path) -> tuple[list[dict[str, str]], list[dict[str, Any]]]:
+    """``runs.csv`` as written and typed, row by row (the rules in the module docstring)."""
     path = Path(out_dir) / RUNS_CSV
-    if not path.exists():
-        return []
-    with path.open(newline="", encoding="utf-8") as fh:
-        lines = fh.read()
-    if lines and not lines.endswith("\n"):
-        lines = lines[: lines.rfind("\n") + 1]
-    return list(csv.DictReader(io.StringIO(lines)))
+    if not path.is_file():
+        return [], []
+    text = _complete_text(path)
+    if not text:  # killed before the header was flushed: no runs yet
+        return [], []
+    reader = csv.DictReader(io.StringIO(text))
+    header = list(reader.fieldnames or [])
+    types_ = column_types()
+    unknown = [c for c in header if c not in types_]
+    if unknown:
+        raise ValueError(f"{path}: unknown column(s): {', '.join(unknown)}")
+    required = [n for n, col in types_.items() if n not in header and col.default is None]
+    if required:
+        raise ValueError(f"{path}: missing column(s) without a default: {', '.join(required)}")
+    fill = {
+        n: col.default for n, col in types_.items() if n not in header and col.default is not None
+    }
+    raw_rows: list[dict[str, str]] = []
+    typed_rows: list[dict[str, Any]] = []
+    seen: set[str] = set()
+    for line, row in enumerate(reader, start=2):
+        if None in row or any(v is None for v in row.values()):
+            raise ValueError(f"{path}: line {line} has another number of fields than the header")
+        run_id = row.get("run_id", "")
+        if not run_id:
+            raise ValueError(f"{path}: line {line}: column run_id is empty")
+        if run_id in seen:
+            continue  # the first row of a run id wins
+        seen.add(run_id)
+        cells = {name: row[name] if name in row else fill[name] for name in types_}
+        typed: dict[str, Any] = {}
+        for name, col in types_.items():
+            try:
+                typed[name] = _parse_cell(cells[name], col)
+            except ValueError as exc:
+                raise ValueError(
+                    f"{path}: run {run_id}, column {name}: {cells[name]!r} is not {exc}"
+                ) from None
+        if not typed["planner"]:
+            raise ValueError(f"{path}: run {run_id}, column planner: empty")
+        raw_rows.append(cells)
+        typed_rows.append(typed)
+    return raw_rows, typed_rows
+
+
+def read_rows(out_dir: Path) -> list[dict[str, str]]:
+    """The rows of ``runs.csv`` as written (text cells, every column of this version),
+    checked and deduplicated as :func:`read_runs` reads them; ``[]`` without a file.
+
+    For exact comparisons with :func:`format_row`; everything else wants the typed
+    :func:`read_runs`.
+    """
+    return _read_checked(Path(out_dir))[0]
+
+
+def read_runs(out_dir: Path) -> pd.DataFrame:
+    """``runs.csv`` as a typed DataFrame, one row per run id, in file order.
+
+    Columns are :func:`runs_columns`: ``str`` columns hold text, ``bool`` ones
+    booleans, ``int`` ones ``int64``, ``float`` ones (optional or not)
+    ``float64`` with NaN where empty, and optional booleans ``True``/``False``/
+    ``None``. No file gives an empty frame with those columns.
+
+    Raises
+    ------
+    ValueError
+        On an unknown column, a missing column without a default, or a cell
+        that does not parse (naming the run id and the column); see the module
+        docstring for the rules.
+    """
+    import pandas as pd
+
+    typed_rows = _read_checked(Path(out_dir))[1]
+    columns: dict[str, Any] = {}
+    for name, col in column_types().items():
+        values = [r[name] for r in typed_rows]
+        if col.kind == "float":
+            columns[name] = pd.Series(
+                [math.nan if v is None else v for v in values], dtype="float64"
+            )
+        elif col.kind == "int" and not col.nullable:
+            columns[name] = pd.Series(values, dtype="int64")
+        elif col.kind == "bool" and not col.nullable:
+            columns[name] = pd.Series(values, dtype="bool")
+        else:
+            columns[name] = pd.Series(values, dtype="object")
+    return pd.DataFrame(columns)

@@ -429,17 +429,6 @@ def load_spec(source: str | Path) -> BatchSpec:
     return parse_spec(data, str(path))
 
 
-def dump_spec(spec: BatchSpec, path: Path) -> None:
-    """Write ``spec`` as YAML (``.yaml``/``.yml``) or JSON (anything else)."""
-    import yaml
-
-    data = spec.model_dump(mode="json")
-    if path.suffix in (".yaml", ".yml"):
-        path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
-    else:
-        path.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
-
-
 def _takes_several_values(entry: Entry | None) -> bool:
     if isinstance(entry, Uniform | Normal):
         return True

@@ -39,6 +39,7 @@ from espp_traffic.batch.sink import (
     MANIFEST_JSON,
     RUNS_CSV,
     SUMMARY_CSV,
+    read_runs,
 )
 from espp_traffic.batch.spec import (
     PLANNER_PARAM_DOMAIN,
@@ -50,7 +51,7 @@ from espp_traffic.batch.spec import (
     swept_planner_parameters,
     truncation,
 )
-from espp_traffic.schema import RunResult
+from espp_traffic.schema import metric_columns
 
 Z_95 = 1.959964
 N_BINS = 5
@@ -58,18 +59,6 @@ QUANTILES = {"p05": 0.05, "p50": 0.50, "p95": 0.95}
 #: ``summary.csv`` group of a swept planner parameter: this prefix and its name
 PLANNER_PARAM_GROUP = "planner_params."
 OUTCOMES = ("collision", "safe_stop")
-CONTINUOUS_METRICS = (
-    "time_to_stop_s",
-    "stop_y_m",
-    "max_abs_steer_rad",
-    "max_abs_lat_accel_mps2",
-    "tyre_saturation_s",
-    "min_ttc_s",
-    "min_distance_m",
-    "avg_curvature_1pm",
-    "response_time_s",
-    "planner_step_p50_ms",
-)
 SUMMARY_COLUMNS = [
     "planner",
     "group",
@@ -84,7 +73,7 @@ SUMMARY_COLUMNS = [
     "safe_stop_rate",
     "safe_stop_ci_low",
     "safe_stop_ci_high",
-    *[f"{m}_{q}" for m in CONTINUOUS_METRICS for q in QUANTILES],
+    *[f"{m}_{q}" for m in metric_columns() for q in QUANTILES],
 ]
 COMPARISON_COLUMNS = [
     "planner_a",
@@ -157,33 +146,6 @@ def mcnemar_exact_p(a_only: int, b_only: int) -> float:
         return 1.0
     tail = sum(math.comb(m, i) for i in range(min(a, b) + 1))
     return float(min(Fraction(1), Fraction(2 * tail, 2**m)))
-
-
-# --------------------------------------------------------------------------- reading
-
-
-def _as_bool(series: pd.Series) -> pd.Series:
-    return series.astype(str).str.strip().str.lower().isin(("true", "1", "1.0"))
-
-
-def load_runs(out_dir: Path) -> pd.DataFrame:
-    """``runs.csv`` as a DataFrame (a half-written last line is ignored), each column
-    typed as ``RunResult`` declares it: ``bool`` columns as booleans, numeric ones
-    (``float``, ``int``, optional or not, and ``scenario_index``) as numbers with
-    NaN where empty; strings and optional booleans stay text."""
-    from espp_traffic.batch.sink import read_rows, runs_columns
-
-    rows = read_rows(Path(out_dir))
-    df = pd.DataFrame(rows, columns=runs_columns())
-    df = df.drop_duplicates("run_id", keep="first")
-    numeric = (float, int, float | None, int | None)
-    for col, info in RunResult.model_fields.items():
-        if info.annotation is bool:
-            df[col] = _as_bool(df[col])
-        elif info.annotation in numeric:
-            df[col] = pd.to_numeric(df[col], errors="coerce")
-    df["scenario_index"] = pd.to_numeric(df["scenario_index"], errors="coerce")
-    return df
 
 
 # --------------------------------------------------------------------------- binning
@@ -292,7 +254,7 @@ def _group_stats(sel: pd.DataFrame) -> dict[str, Any]:
         low, high = wilson_interval(k, n)
         row[f"{outcome}_rate"] = k / n if n else math.nan
         row[f"{outcome}_ci_low"], row[f"{outcome}_ci_high"] = low, high
-    for metric in CONTINUOUS_METRICS:
+    for metric in metric_columns():
         values = ok[metric].dropna().to_numpy(dtype=float)
         qs = np.quantile(values, list(QUANTILES.values())) if len(values) else [math.nan] * 3
         for q, v in zip(QUANTILES, qs, strict=True):
@@ -368,7 +330,7 @@ def write_statistics(out_dir: str | Path) -> tuple[Path, Path]:
     out = Path(out_dir)
     if not (out / RUNS_CSV).is_file():
         raise ValueError(f"out: {out} has no {RUNS_CSV}")
-    runs = _with_planner_param_columns(load_runs(out))
+    runs = _with_planner_param_columns(read_runs(out))
     manifest_path = out / MANIFEST_JSON
     if manifest_path.is_file():
         manifest = json.loads(manifest_path.read_text(encoding="utf-8"))

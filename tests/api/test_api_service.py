@@ -1,14 +1,12 @@
 """The job service end to end, against real uvicorn servers on loopback ports.
 
-Runs are real ``espp_traffic.runner.run_one`` harness runs when the planner
-stack is importable (else the deterministic stand-in ``api_fakes.quick_run``);
+Runs are real ``espp_traffic.runner.run_one`` runs (harness, and one SUMO job);
 the cancel, limit, crash and drain tests use ``api_fakes.slow_run``, whose
 fixed duration keeps a job running long enough to act on it.
 """
 
 from __future__ import annotations
 
-import importlib.util
 import io
 import json
 import shutil
@@ -16,28 +14,18 @@ import sqlite3
 from pathlib import Path
 from typing import Any
 
+import openapi_spec_validator
 import pandas as pd
 import pytest
 from api_server import Server, sse_events, wait_for
 
 from espp_traffic.batch import expand, parse_spec, write_statistics
 from espp_traffic.loop import TRACE_COLUMNS
+from espp_traffic.runner import run_one
 
 pytestmark = pytest.mark.service
 
 
-def _real_runs() -> bool:
-    """Whether ``run_one`` can run the harness here (the planner stack is complete)."""
-    if importlib.util.find_spec("espp_traffic.vehicle.model") is None:
-        return False
-    try:
-        from espp_traffic.planning import make_planner, planner_names  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-REAL_RUNS = _real_runs()
 TOKEN = "s3cret-token"
 
 
@@ -56,8 +44,7 @@ def run_ids(spec: dict) -> set[str]:
 
 @pytest.fixture(scope="module")
 def main_server(tmp_path_factory: pytest.TempPathFactory) -> Any:
-    env = {} if REAL_RUNS else {"ESPP_RUN_FN": "api_fakes:quick_run"}
-    server = Server(tmp_path_factory.mktemp("main") / "data", workers=2, **env).start()
+    server = Server(tmp_path_factory.mktemp("main") / "data", workers=2).start()
     yield server
     server.kill()
 
@@ -146,14 +133,7 @@ def test_trace_is_the_replayed_run(main_server: Server) -> None:
         assert list(got.columns) == list(TRACE_COLUMNS)
         # the same run, run here in the test process
         ((_, run_spec),) = expand(parse_spec(spec))
-        if REAL_RUNS:
-            from espp_traffic.runner import run_one
-
-            want = run_one(run_spec, trace=True).trace
-        else:
-            from api_fakes import quick_run
-
-            want = quick_run(run_spec, trace=True).trace
+        want = run_one(run_spec, trace=True).trace
         assert want is not None
         pd.testing.assert_frame_equal(got, want.reset_index(drop=True), check_dtype=False)
         again = c.get(f"/v1/jobs/{job['id']}/runs/s00000-espp_apf/trace")
@@ -167,18 +147,11 @@ def test_dashboard(main_server: Server) -> None:
         job = c.post("/v1/jobs", json=small_spec("dash", [20.0])).json()
         assert follow(c, job["id"])[-1]["data"]["status"] == "succeeded"
         r = c.get(f"/v1/jobs/{job['id']}/dashboard")
-        if importlib.util.find_spec("dashboards.build") is None:
-            assert r.status_code == 503 and "dashboard builder" in r.json()["detail"]
-        else:
-            assert r.status_code == 200, r.text
-            assert r.headers["content-type"].startswith("text/html")
-            assert b"<html" in r.content[:2000].lower() and b"dash" in r.content
+        assert r.status_code == 200, r.text
+        assert r.headers["content-type"].startswith("text/html")
+        assert b"<html" in r.content[:2000].lower() and b"dash" in r.content
 
 
-@pytest.mark.skipif(
-    importlib.util.find_spec("espp_traffic.sim.world") is None or not REAL_RUNS,
-    reason="the SUMO world (espp_traffic.sim.world) is not there yet",
-)
 @pytest.mark.sumo
 def test_sumo_job(main_server: Server) -> None:
     spec = {
@@ -335,11 +308,10 @@ def test_openapi_structure(openapi: dict) -> None:
 
 
 def test_openapi_validates(openapi: dict) -> None:
-    validator = pytest.importorskip("openapi_spec_validator")
-    validator.validate(openapi)  # raises on any violation of the OpenAPI 3.1 schema
+    openapi_spec_validator.validate(openapi)  # raises on any violation of the OpenAPI 3.1 schema
     broken = {**openapi, "paths": {"/x": {"get": {"responses": "nope"}}}}
     with pytest.raises(Exception, match="nope"):
-        validator.validate(broken)
+        openapi_spec_validator.validate(broken)
 
 
 # ----------------------------------------------------------------------------- token, limits

@@ -13,7 +13,7 @@ from pydantic import ValidationError
 
 from api.core.config import Settings
 from api.jobs import JobRunner, count_rows, count_runs, job_dir
-from api.results import csv_to_records, runs_csv
+from api.results import runs_records
 from api.store import IdempotencyConflict, JobStore, QueueFull
 from espp_traffic.batch import expand, load_spec, parse_spec, spec_hash
 from espp_traffic.batch.executor import Progress, execute_run
@@ -205,7 +205,7 @@ def test_runner_success_writes_statistics(tmp_path: Path) -> None:
     assert after is not None and (after.runs_done, after.runs_failed, after.error) == (4, 0, None)
     assert (job_dir(s, job.id) / "summary.csv").is_file()
     assert count_rows(job_dir(s, job.id)) == (4, 0)
-    assert {r["run_id"] for r in csv_to_records(runs_csv(s, after))} == {
+    assert {r["run_id"] for r in runs_records(s, after)} == {
         rs.run_id for _, rs in expand(parse_spec(job.spec))
     }
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import distributed
 import pytest
 from batch_fakes import comparable_rows, fake_run
 
@@ -14,7 +15,6 @@ pytestmark = pytest.mark.dask
 
 @pytest.fixture(scope="module")
 def cluster():
-    distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(
         n_workers=2,
         processes=True,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import distributed
 import pytest
 from batch_fakes import comparable_rows
 
@@ -9,8 +10,6 @@ from espp_traffic.batch.cli import replay_run
 from espp_traffic.batch.executor import run_batch
 from espp_traffic.batch.sink import read_rows
 from espp_traffic.batch.spec import BatchSpec
-
-runner = pytest.importorskip("espp_traffic.runner")
 
 SPEC = BatchSpec(
     name="real",
@@ -50,7 +49,6 @@ def test_real_replay_reproduces_the_row(local_two, tmp_path):
 
 @pytest.mark.dask
 def test_real_runs_on_dask_match_the_local_pool(local_two, tmp_path):
-    distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(
         n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None, silence_logs=40
     ) as cluster:

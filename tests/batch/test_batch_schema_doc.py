@@ -11,7 +11,7 @@ import pytest
 from batch_fakes import fake_run
 
 from espp_traffic.batch.executor import run_batch
-from espp_traffic.batch.sink import MANIFEST_KEYS, runs_columns
+from espp_traffic.batch.sink import MANIFEST_KEYS, open_results_dir, runs_columns
 from espp_traffic.batch.spec import BatchSpec
 from espp_traffic.batch.stats import COMPARISON_COLUMNS, SUMMARY_COLUMNS
 from espp_traffic.loop import TRACE_COLUMNS
@@ -76,3 +76,20 @@ def test_manifest_and_traces_are_documented(batch_dir):
     assert docs["traces/RUN_ID.csv"] == list(TRACE_COLUMNS)
     trace = next((batch_dir / "traces").glob("*.csv"))
     assert header(trace) == list(TRACE_COLUMNS)
+
+
+def test_the_manifest_records_the_road_of_each_network(batch_dir, tmp_path):
+    manifest = json.loads((batch_dir / "manifest.json").read_text())
+    assert manifest["roads"] == {"paper": {"lane_widths_m": [4.0, 4.0]}}  # the default network
+    spec = BatchSpec(
+        name="roads",
+        planners=["espp_apf"],
+        scenario={"backend": "sumo", "network": ["freeway3", "paper", "nowhere"]},
+    )
+    open_results_dir(tmp_path, spec, 3)
+    roads = json.loads((tmp_path / "manifest.json").read_text())["roads"]
+    # sumo_nets/freeway3.edg.xml: three 3.75 m travel lanes; an unknown network has no road
+    assert roads == {
+        "freeway3": {"lane_widths_m": [3.75, 3.75, 3.75]},
+        "paper": {"lane_widths_m": [4.0, 4.0]},
+    }

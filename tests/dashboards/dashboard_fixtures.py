@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 from scipy.stats import binomtest
 
-from espp_traffic.schema import RunResult
+from espp_traffic.schema import RunResult, metric_columns
 
 PLANNERS = ["cpf_cs", "apf_fb", "espp_apf"]
 GAPS_M = [5.0, 10.0, 15.0]
@@ -25,18 +25,7 @@ GAPS_M = [5.0, 10.0, 15.0]
 LAT_EDGES = [0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
 N_SCENARIOS = 12
 TRACED = ["espp_apf-0", "cpf_cs-1"]
-METRICS = (
-    "time_to_stop_s",
-    "stop_y_m",
-    "max_abs_steer_rad",
-    "max_abs_lat_accel_mps2",
-    "tyre_saturation_s",
-    "min_ttc_s",
-    "min_distance_m",
-    "avg_curvature_1pm",
-    "response_time_s",
-    "planner_step_p50_ms",
-)
+METRICS = metric_columns()
 SUMMARY_COLUMNS = [
     "planner",
     "group",

@@ -7,7 +7,6 @@ closed forms (``dashboard_fixtures.wilson_ref``, scipy's binomial test).
 
 from __future__ import annotations
 
-import os
 import shutil
 import tempfile
 from collections.abc import Iterator
@@ -18,21 +17,18 @@ import dashboard_fixtures as fx
 import numpy as np
 import pandas as pd
 import pytest
+from selenium import webdriver
+from selenium.webdriver.chrome.service import Service
+from selenium.webdriver.support.ui import Select, WebDriverWait
 
-from dashboards.build import DISTRIBUTION_METRICS, build_dashboard
+from dashboards.build import build_dashboard
+from espp_traffic.schema import metric_columns
 
 pytestmark = pytest.mark.browser
 
-webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed")
-from selenium.webdriver.chrome.service import Service  # noqa: E402
-from selenium.webdriver.support.ui import Select, WebDriverWait  # noqa: E402
-
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMEDRIVER = Path("/usr/bin/chromedriver")
-if not (CHROMIUM.exists() and CHROMEDRIVER.exists()):
-    if os.environ.get("CI"):  # CI must exercise the real browser, never skip it
-        raise RuntimeError("Chromium missing under CI: scripts/test.sh installs it")
-    pytest.skip("Chromium missing: run scripts/install-browser.sh", allow_module_level=True)
+
 
 CHROME_FLAGS = (
     "--headless=new",
@@ -50,7 +46,7 @@ CHART_IDS = [
     "map-0",
     "map-1",
     "map-2",
-    *(f"dist-{m}" for m in DISTRIBUTION_METRICS),
+    *(f"dist-{m}" for m in metric_columns()),
     "chart-path",
     "chart-signals",
 ]
@@ -58,6 +54,9 @@ CHART_IDS = [
 
 @pytest.fixture(scope="module")
 def driver() -> Iterator[Any]:
+    missing = [str(p) for p in (CHROMIUM, CHROMEDRIVER) if not p.exists()]
+    if missing:  # a browser test fails without its browser: never a silent skip
+        pytest.fail(f"{', '.join(missing)} missing: run scripts/install-browser.sh (as root)")
     profile = tempfile.mkdtemp(prefix="espp-chromium-")
     opts = webdriver.ChromeOptions()
     opts.binary_location = str(CHROMIUM)
@@ -77,6 +76,16 @@ def driver() -> Iterator[Any]:
 def main(tmp_path_factory: pytest.TempPathFactory) -> tuple[fx.Batch, Path]:
     root = tmp_path_factory.mktemp("main")
     batch = fx.write_batch(root / "results")
+    return batch, build_dashboard(batch.path, root / "dashboard.html")
+
+
+@pytest.fixture(scope="module")
+def freeway(tmp_path_factory: pytest.TempPathFactory) -> tuple[fx.Batch, Path]:
+    """The main fixture's runs on freeway3 (three 3.75 m lanes, a 3 m shoulder), with a
+    manifest that records no road (as the committed studies')."""
+    root = tmp_path_factory.mktemp("freeway")
+    runs = fx.make_runs().assign(network="freeway3", shoulder_width_m=3.0)
+    batch = fx.write_batch(root / "results", runs=runs)
     return batch, build_dashboard(batch.path, root / "dashboard.html")
 
 
@@ -233,7 +242,7 @@ def test_distributions_hold_each_planners_values(driver: Any, main: tuple[fx.Bat
     batch, page = main
     open_page(driver, page)
     runs = batch.runs
-    for metric in DISTRIBUTION_METRICS:
+    for metric in metric_columns():
         fig = figure(driver, f"dist-{metric}")
         assert [t["name"] for t in fig["data"]] == fx.PLANNERS
         for trace in fig["data"]:
@@ -241,7 +250,8 @@ def test_distributions_hold_each_planners_values(driver: Any, main: tuple[fx.Bat
             want = sorted(ok[metric].dropna().astype(float))
             assert sorted(trace["y"]) == pytest.approx(want)
         unit = metric.rsplit("_", 1)[1]
-        expected_unit = {"s": "s", "m": "m", "rad": "rad", "mps2": "m/s²", "ms": "ms"}[unit]
+        units = {"s": "s", "m": "m", "rad": "rad", "mps2": "m/s²", "ms": "ms", "1pm": "1/m"}
+        expected_unit = units[unit]
         assert fig["layout"]["titles"]["yaxis"].endswith(f"({expected_unit})")
 
 
@@ -362,3 +372,16 @@ def test_stale_statistics_are_recomputed_and_flagged(driver: Any, tmp_path: Path
     assert_headline(driver, batch.runs, fx.PLANNERS)
     assert "No traces" in driver.find_element("id", "explorer-note").text
     assert severe_logs(driver) == []
+
+
+def test_run_explorer_draws_the_road_of_the_run_network(
+    driver: Any, freeway: tuple[fx.Batch, Path]
+) -> None:
+    _, page = freeway
+    open_page(driver, page)
+    select = Select(driver.find_element("id", "select-run"))
+    rerender(driver, lambda: select.select_by_value("espp_apf-0"))
+    shapes = figure(driver, "chart-path")["layout"]["shapes"]
+    assert [(s["y0"], s["y1"]) for s in shapes if s["type"] == "rect"] == [(-3.0, 0)]
+    lines = sorted(s["y0"] for s in shapes if s["type"] == "line")
+    assert lines == pytest.approx([-3.0, 0.0, 3.75, 7.5, 11.25])

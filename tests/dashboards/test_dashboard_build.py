@@ -5,8 +5,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import sys
-import types
 from pathlib import Path
 
 import dashboard_fixtures as fx
@@ -17,6 +15,8 @@ import pytest
 from dashboards import build
 from dashboards.build import build_dashboard, load_results
 from espp_traffic import cli
+
+REPO = Path(__file__).resolve().parents[2]
 
 
 def page_data(page: Path) -> dict:
@@ -50,7 +50,7 @@ def test_page_embeds_the_runs_as_written(batch: fx.Batch, tmp_path: Path) -> Non
     assert data["traces"]["cpf_cs-1"]["x_m"] == pytest.approx(trace["x_m"].tolist(), abs=1e-4)
     assert data["stale"] == []
     assert data["paper_table"] is False
-    assert data["lane_widths_m"] == [4.0, 4.0]
+    assert data["lane_widths_m"] == {"paper": [4.0, 4.0]}  # read from the paper network
 
 
 def test_page_is_readable_like_any_new_file(batch: fx.Batch, tmp_path: Path) -> None:
@@ -152,14 +152,42 @@ def test_manifest_orders_planners_and_names_the_road(tmp_path: Path) -> None:
         "name": "custom",
         "planners": ["espp_apf", "cpf_cs", "apf_fb"],
         "swept": ["lat_speed_mps", "not_a_column"],
-        "spec": {"road": {"lane_widths_m": [3.5, 3.5, 3.75]}},
+        "roads": {"paper": {"lane_widths_m": [3.5, 3.5, 3.75]}},
     }
     b = fx.write_batch(tmp_path / "r", manifest=manifest)
     data = load_results(b.path)
     assert data.planners == ["espp_apf", "cpf_cs", "apf_fb"]
     assert data.swept == ["lat_speed_mps"]
-    assert data.lane_widths_m == [3.5, 3.5, 3.75]
+    assert data.lane_widths_m == {"paper": [3.5, 3.5, 3.75]}  # the recorded road wins
     assert any("not_a_column" in n for n in data.notes)
+
+
+def test_the_freeway3_study_is_drawn_on_its_three_lanes() -> None:
+    # the committed study's manifest predates recorded roads: the road comes from the
+    # network its runs name (freeway3: three 3.75 m lanes, sumo_nets/freeway3.edg.xml)
+    data = load_results(REPO / "docs" / "results" / "lane-change-study")
+    assert data.lane_widths_m == {"freeway3": [3.75, 3.75, 3.75]}
+    assert not any("road" in n for n in data.notes)
+
+
+def test_each_network_gets_its_road_and_an_unknown_one_a_note(tmp_path: Path) -> None:
+    runs = fx.make_runs()
+    runs.loc[runs["planner"] == "apf_fb", "network"] = "freeway3"
+    runs.loc[runs["planner"] == "cpf_cs", "network"] = "nowhere"
+    data = load_results(fx.write_batch(tmp_path / "r", runs=runs).path)
+    assert data.lane_widths_m == {
+        "nowhere": [4.0, 4.0],
+        "freeway3": [3.75, 3.75, 3.75],
+        "paper": [4.0, 4.0],
+    }
+    assert data.notes == ["network nowhere: road unknown, drawn as two 4 m lanes"]
+
+
+def test_a_malformed_road_in_the_manifest_is_refused(tmp_path: Path) -> None:
+    manifest = {"name": "x", "roads": {"paper": {"lane_widths_m": [4.0, -1.0]}}}
+    b = fx.write_batch(tmp_path / "r", manifest=manifest)
+    with pytest.raises(ValueError, match=r"roads\.paper\.lane_widths_m must be a list"):
+        load_results(b.path)
 
 
 def test_paper_table_is_detected(tmp_path: Path) -> None:
@@ -213,31 +241,27 @@ BAD_INPUTS = {
     "runs zero bytes": (lambda d: (d / "runs.csv").write_text(""), r"runs\.csv: the file is empty"),
     "runs header only": (
         lambda d: (d / "runs.csv").write_text((d / "runs.csv").read_text().splitlines()[0] + "\n"),
-        r"runs\.csv: the file is empty \(a header but no rows\)",
+        r"runs\.csv: the file is empty \(no rows\)",
     ),
     "runs unknown column": (
         lambda d: _add(d / "runs.csv", "colour"),
         r"runs\.csv: unknown column\(s\): colour",
     ),
     "runs missing column": (
-        lambda d: _drop(d / "runs.csv", "safe_stop"),
-        r"runs\.csv: missing required column\(s\): safe_stop",
+        lambda d: _drop(d / "runs.csv", "planner"),
+        r"runs\.csv: missing column\(s\) without a default: planner",
     ),
     "runs bad bool": (
         lambda d: _set(d / "runs.csv", "collision", "maybe"),
-        r"runs\.csv: column collision, row 3: 'maybe' is not a valid bool",
+        r"runs\.csv: run cpf_cs-2, column collision: 'maybe' is not True or False",
     ),
     "runs bad float": (
         lambda d: _set(d / "runs.csv", "gap_m", "wide"),
-        r"runs\.csv: column gap_m, row 3: 'wide' is not a valid float",
+        r"runs\.csv: run cpf_cs-2, column gap_m: 'wide' is not a number",
     ),
     "runs bad status": (
         lambda d: _set(d / "runs.csv", "status", "done"),
-        r"runs\.csv: column status: unknown value\(s\) done",
-    ),
-    "runs duplicate id": (
-        lambda d: _set(d / "runs.csv", "run_id", "cpf_cs-0"),
-        r"runs\.csv: column run_id: duplicate value\(s\) cpf_cs-0",
+        r"runs\.csv: run cpf_cs-2, column status: 'done' is not one of ok, error",
     ),
     "summary unknown column": (
         lambda d: _add(d / "summary.csv", "extra_p99"),
@@ -314,17 +338,6 @@ def test_interrupted_write_leaves_no_partial_file(
     assert out.read_text() == "previous page"
 
 
-def test_missing_statistics_without_the_batch_stats_module_is_an_error(
-    batch: fx.Batch, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    monkeypatch.setitem(sys.modules, "espp_traffic.batch.stats", None)
-    (batch.path / "summary.csv").unlink()
-    out = tmp_path / "page.html"
-    with pytest.raises(ValueError, match=r"summary\.csv or comparison\.csv is missing"):
-        build_dashboard(batch.path, out)
-    assert not out.exists()
-
-
 def test_missing_statistics_are_recomputed_by_the_batch_layer(
     batch: fx.Batch, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -337,9 +350,7 @@ def test_missing_statistics_are_recomputed_by_the_batch_layer(
         fx.summary_rows(runs, fx.PLANNERS).to_csv(out_dir / "summary.csv", index=False)
         fx.comparison_rows(runs, fx.PLANNERS).to_csv(out_dir / "comparison.csv", index=False)
 
-    fake = types.ModuleType("espp_traffic.batch.stats")
-    fake.write_statistics = write_statistics  # type: ignore[attr-defined]
-    monkeypatch.setitem(sys.modules, "espp_traffic.batch.stats", fake)
+    monkeypatch.setattr(build, "write_statistics", write_statistics)
     (batch.path / "summary.csv").unlink()
     (batch.path / "comparison.csv").unlink()
     before = sorted(p.name for p in batch.path.iterdir())
@@ -378,7 +389,7 @@ def test_cli_reports_bad_input(
     _drop(batch.path / "runs.csv", "mu")
     out = tmp_path / "x.html"
     assert cli.main(["dashboard", str(batch.path), "--out", str(out)]) == 2
-    assert "missing required column(s): mu" in capsys.readouterr().err
+    assert "missing column(s) without a default: mu" in capsys.readouterr().err
     assert not out.exists()
     assert cli.main(["dashboard", str(tmp_path / "nowhere")]) == 2
     assert "results folder does not exist" in capsys.readouterr().err
