@@ -177,8 +177,9 @@ class RunResult(BaseModel):
         return list(cls.model_fields)
 
 
-def metric_columns() -> list[str]:
-    """The ``RunResult`` fields marked :class:`Metric`, in rank order.
+def metric_columns(model: type[BaseModel] | None = None) -> list[str]:
+    """The fields of ``model`` (default ``RunResult``) marked :class:`Metric`, in rank
+    order.
 
     The one list of continuous metrics: the statistics (``summary.csv``
     quantiles) and the dashboard (distributions) read it from here.
@@ -190,21 +191,17 @@ def metric_columns() -> list[str]:
         metric is not an optional number.
     """
     marked: dict[int, str] = {}
-    for name, info in RunResult.model_fields.items():
+    for name, info in (model or RunResult).model_fields.items():
         for meta in info.metadata:
             if not isinstance(meta, Metric):
                 continue
             if info.annotation != float | None:
-                raise ValueError(f"RunResult.{name}: a metric must be float | None")
+                raise ValueError(f"{name}: a metric must be float | None")
             if meta.rank in marked:
-                raise ValueError(
-                    f"RunResult.{name}: metric rank {meta.rank} is taken by {marked[meta.rank]}"
-                )
+                raise ValueError(f"{name}: metric rank {meta.rank} is taken by {marked[meta.rank]}")
             marked[meta.rank] = name
     if sorted(marked) != list(range(len(marked))):
-        raise ValueError(
-            f"RunResult: metric ranks must be 0..{len(marked) - 1}, got {sorted(marked)}"
-        )
+        raise ValueError(f"metric ranks must be 0..{len(marked) - 1}, got {sorted(marked)}")
     return [marked[rank] for rank in range(len(marked))]
 
 

@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import math
+import shutil
+from pathlib import Path
+from typing import Annotated
 
 import numpy as np
 import pandas as pd
 import pytest
+from pydantic import BaseModel
 from scipy.stats import binomtest
 
 from espp_traffic.batch.sink import RunsWriter, open_results_dir
@@ -17,7 +21,14 @@ from espp_traffic.batch.stats import (
     wilson_interval,
     write_statistics,
 )
-from espp_traffic.schema import RunResult, RunSpec, ScenarioParams, scenario_columns
+from espp_traffic.schema import (
+    Metric,
+    RunResult,
+    RunSpec,
+    ScenarioParams,
+    metric_columns,
+    scenario_columns,
+)
 
 
 def test_wilson_edge_cases_by_hand():
@@ -265,3 +276,46 @@ def test_swept_planner_parameters_get_their_own_groups(tmp_path):
         "150.0",
         "200.0",
     }
+
+
+# --------------------------------------------------------------------------- the metric list
+
+
+def test_metric_columns_are_the_marked_fields_in_rank_order():
+    class Row(BaseModel):
+        late_s: Annotated[float | None, Metric(1)] = None
+        count: int = 0
+        plain_m: float | None = None
+        early_m: Annotated[float | None, Metric(0)] = None
+
+    assert metric_columns(Row) == ["early_m", "late_s"]
+
+
+def test_metric_ranks_must_be_distinct_and_contiguous_and_metrics_numbers():
+    class Twice(BaseModel):
+        a: Annotated[float | None, Metric(0)] = None
+        b: Annotated[float | None, Metric(0)] = None
+
+    class Gap(BaseModel):
+        a: Annotated[float | None, Metric(0)] = None
+        b: Annotated[float | None, Metric(2)] = None
+
+    class Text(BaseModel):
+        a: Annotated[str, Metric(0)] = ""
+
+    with pytest.raises(ValueError, match="b: metric rank 0 is taken by a"):
+        metric_columns(Twice)
+    with pytest.raises(ValueError, match=r"metric ranks must be 0\.\.1, got \[0, 2\]"):
+        metric_columns(Gap)
+    with pytest.raises(ValueError, match=r"a: a metric must be float \| None"):
+        metric_columns(Text)
+
+
+@pytest.mark.parametrize("study", ["traffic-study", "lane-change-study"])
+def test_the_committed_studies_statistics_regenerate_byte_for_byte(study, tmp_path):
+    committed = Path(__file__).resolve().parents[2] / "docs" / "results" / study
+    for name in ("runs.csv", "manifest.json"):
+        shutil.copyfile(committed / name, tmp_path / name)
+    write_statistics(tmp_path)
+    for name in ("summary.csv", "comparison.csv"):
+        assert (tmp_path / name).read_bytes() == (committed / name).read_bytes(), name
