@@ -99,6 +99,13 @@ def test_submit_follow_fetch(main_server: Server) -> None:
         rows = c.get(f"/v1/jobs/{job['id']}/runs").json()
         assert {row["run_id"] for row in rows} == run_ids(spec)
         assert all(row["status"] == "ok" for row in rows), [row["error"] for row in rows]
+        # typed as RunResult declares: the spec's seeds, booleans, "" and null where empty
+        seeds = {rs.run_id: rs.seed for _, rs in expand(parse_spec(spec))}
+        for row in rows:
+            assert row["seed"] == seeds[row["run_id"]] and isinstance(row["seed"], int)
+            assert isinstance(row["collision"], bool) and isinstance(row["safe_stop"], bool)
+            assert row["error"] == "" and row["sumo_collision"] is None  # harness runs
+            assert row["ego_speed_mps"] in (25.0, 30.0)
 
         folder = main_server.data_dir / "jobs" / job["id"]
         csv = c.get(f"/v1/jobs/{job['id']}/runs", headers={"Accept": "text/csv"})
@@ -230,11 +237,11 @@ def test_not_found_and_bad_ids(main_server: Server) -> None:
         unknown = "0" * 32
         r = c.get(f"/v1/jobs/{unknown}")
         assert r.status_code == 404 and r.json()["detail"] == f"no job with id {unknown}"
-        for path in ("/v1/jobs/abc", "/v1/jobs/..%2F..%2Fetc", f"/v1/jobs/{'A' * 32}/runs"):
+        for path in ("/v1/jobs/abc", f"/v1/jobs/{'A' * 32}/runs"):  # not a job id
             r = c.get(path)
-            assert r.status_code in (404, 422), path
-            if r.status_code == 422:
-                assert "String should match pattern" in r.text
+            assert r.status_code == 422 and "String should match pattern" in r.text, path
+        # an encoded path climbing out of jobs/ matches no route at all
+        assert c.get("/v1/jobs/..%2F..%2Fetc").status_code == 404
         assert c.post(f"/v1/jobs/{unknown}/cancel").status_code == 404
         job = c.post("/v1/jobs", json=small_spec("ids", [21.0], ["cpf_cs"])).json()
         r = c.get(f"/v1/jobs/{job['id']}/runs/.hidden/trace")
