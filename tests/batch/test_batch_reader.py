@@ -187,3 +187,18 @@ def test_no_file_and_an_empty_file_are_no_runs(tmp_path: Path) -> None:
     assert read_runs(tmp_path).empty and list(read_runs(tmp_path).columns) == runs_columns()
     (tmp_path / "runs.csv").write_text("")
     assert read_rows(tmp_path) == [] and read_runs(tmp_path).empty
+
+
+def test_a_row_of_another_width_or_without_run_id_is_refused_naming_its_line(
+    tmp_path: Path,
+) -> None:
+    out = write_folder(tmp_path / "a", four_rows())
+    lines = (out / "runs.csv").read_text().splitlines(keepends=True)
+    lines[2] = lines[2].rstrip("\n") + ",extra\n"  # the second run's row, file line 3
+    (out / "runs.csv").write_text("".join(lines))
+    with pytest.raises(ValueError, match="line 3 has another number of fields than the header"):
+        read_runs(out)
+    out = write_folder(tmp_path / "b", four_rows())
+    edit_cell(out, "s00001-espp_apf", "run_id", "")
+    with pytest.raises(ValueError, match="line 5: column run_id is empty"):
+        read_rows(out)
