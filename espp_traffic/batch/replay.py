@@ -31,6 +31,7 @@ from espp_traffic.batch.sink import (
     format_row,
     read_manifest,
     read_rows,
+    stored_columns,
     wall_clock_columns,
     write_trace,
 )
@@ -95,6 +96,7 @@ class ResultsFolder:
     spec: BatchSpec
     runs: dict[str, tuple[int, RunSpec]]
     rows: dict[str, dict[str, str]]
+    columns: tuple[str, ...]
 
     @classmethod
     def open(cls, out_dir: str | Path) -> ResultsFolder:
@@ -105,7 +107,7 @@ class ResultsFolder:
         rows: dict[str, dict[str, str]] = {}
         for row in read_rows(out):
             rows.setdefault(row["run_id"], row)  # the first row of a run id counts
-        return cls(out, spec, runs, rows)
+        return cls(out, spec, runs, rows, stored_columns(out))
 
     def replay(self, run_id: str, trace_path: Path, *, run_fn: RunFnRef | None = None) -> Replay:
         """Rerun ``run_id`` with its trace and compare its row with the stored one."""
@@ -118,7 +120,7 @@ class ResultsFolder:
         done = rerun(rs, trace_path, scenario_index=index, run_fn=run_fn)
         new = format_row(done.row)
         skip = set(wall_clock_columns())
-        unchecked = tuple(c for c in LATER_COLUMNS if c not in stored)
+        unchecked = tuple(c for c in LATER_COLUMNS if c not in self.columns)
         diffs = {
             c: (stored.get(c, MISSING), new[c])
             for c in new

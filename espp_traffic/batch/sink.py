@@ -413,6 +413,19 @@ def _read_checked(out_dir: Path) -> tuple[list[dict[str, str]], list[dict[str, A
     return raw_rows, typed_rows
 
 
+def stored_columns(out_dir: Path) -> tuple[str, ...]:
+    """The columns ``runs.csv`` was written with (its header); ``()`` without a file.
+
+    A file written before a newer column existed lacks it; the readers fill it
+    with the field's default, and a replay does not compare it.
+    """
+    path = Path(out_dir) / RUNS_CSV
+    if not path.is_file():
+        return ()
+    text = _complete_text(path)
+    return tuple(next(csv.reader(io.StringIO(text)), [])) if text else ()
+
+
 def read_rows(out_dir: Path) -> list[dict[str, str]]:
     """The rows of ``runs.csv`` as written (text cells, every column of this version),
     checked and deduplicated as :func:`read_runs` reads them; ``[]`` without a file.
