@@ -59,11 +59,19 @@ LAYERS: tuple[tuple[str, ...], ...] = (
         "espp_traffic.types",
         "espp_traffic.schema",
         "espp_traffic.resources",
+        # the vehicle classes' parameters are shared data (the schema resolves a
+        # default gap from the cutter's length); the plant itself is the next layer
+        "espp_traffic.vehicle.params",
     ),
     ("espp_traffic.vehicle",),
     ("espp_traffic.planning", "espp_traffic.control"),
     # what the worlds and the loop share: the World protocol, the cut-in profile, boxes
-    ("espp_traffic.world", "espp_traffic.cutin", "espp_traffic.geometry"),
+    (
+        "espp_traffic.world",
+        "espp_traffic.cutin",
+        "espp_traffic.cutin_severity",
+        "espp_traffic.geometry",
+    ),
     ("espp_traffic.harness", "espp_traffic.sim"),
     ("espp_traffic.loop",),
     ("espp_traffic.runner",),

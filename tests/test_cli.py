@@ -13,7 +13,8 @@ import pytest
 from espp_traffic.cli import COMMANDS, build_parser, main
 from espp_traffic.planning import register_planner
 from espp_traffic.planning import registry as reg
-from espp_traffic.schema import Backend, CutinKind
+from espp_traffic.schema import Backend
+from espp_traffic.sim.cutins import cutin_names
 from espp_traffic.sim.network import NETWORK_NAMES
 from espp_traffic.vehicle.params import VEHICLE_CLASSES
 
@@ -53,7 +54,7 @@ def test_choices_come_from_the_registries():
         assert _choices(command, "--vehicle") == list(VEHICLE_CLASSES)
     assert _choices("vehicle-report", "--vehicle") == list(VEHICLE_CLASSES)
     assert _choices("run", "--network") == list(NETWORK_NAMES)
-    assert _choices("run", "--cutin") == list(get_args(CutinKind))
+    assert _choices("run", "--cutin") == list(cutin_names()) == ["scripted", "sumo"]
     assert _choices("paper-table", "--backend") == list(get_args(Backend))
 
 

@@ -121,10 +121,13 @@ class ResultsFolder:
         new = format_row(done.row)
         skip = set(wall_clock_columns())
         unchecked = tuple(c for c in LATER_COLUMNS if c not in self.columns)
+        # a column the stored file lacks is a difference, unless it is a later one
         diffs = {
-            c: (stored.get(c, MISSING), new[c])
+            c: (stored.get(c, MISSING) if c in self.columns else MISSING, new[c])
             for c in new
-            if c not in skip and c not in unchecked and stored.get(c, MISSING) != new[c]
+            if c not in skip
+            and c not in unchecked
+            and (c not in self.columns or stored.get(c, MISSING) != new[c])
         }
         return Replay(rs, stored, new, diffs, done.trace_path, unchecked)
 

@@ -180,7 +180,7 @@ def test_a_folder_written_before_the_sumo_step_column_loads_and_replays(
     _rewrite_runs(out, rows, [c for c in rows[0] if c != "sumo_step_s"])
     result = replay_run(out, "s00002-cpf_cs", tmp_path / "t.csv")
     assert result.matches and result.unchecked == ("sumo_step_s",)
-    assert "sumo_step_s" not in result.stored and result.new["sumo_step_s"] == "0.1"
+    assert result.stored["sumo_step_s"] == "" and result.new["sumo_step_s"] == "0.1"
     # the statistics and the dashboard read it (the column empty)
     for name in ("summary.csv", "comparison.csv", "dashboard.html"):
         (out / name).unlink(missing_ok=True)

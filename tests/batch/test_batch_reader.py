@@ -37,6 +37,7 @@ RUNS = {rs.run_id: (i, rs) for i, rs in expand(SPEC)}
 
 def row(run_id: str, *, collision: bool, safe_stop: bool, **extra: Any) -> dict[str, Any]:
     index, rs = RUNS[run_id]
+    extra.setdefault("end_reason", "collision" if collision else "standstill")
     result = RunResult(**scenario_columns(rs), collision=collision, safe_stop=safe_stop, **extra)
     return result.model_dump() | {"scenario_index": index}
 
