@@ -59,6 +59,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
         "espp_traffic.types",
         "espp_traffic.schema",
         "espp_traffic.resources",
+        "espp_traffic.registry",
         # the vehicle classes' parameters are shared data (the schema resolves a
         # default gap from the cutter's length); the plant itself is the next layer
         "espp_traffic.vehicle.params",

@@ -59,7 +59,7 @@ def test_choices_come_from_the_registries():
 
 
 def test_a_registered_planner_appears_in_the_help(monkeypatch, capsys):
-    monkeypatch.setattr(reg, "_REGISTRY", dict(reg._REGISTRY))
+    monkeypatch.setattr(reg, "PLANNERS", reg.PLANNERS.copy())
 
     class Plugin:  # never run here: the help only lists it
         pass

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from planning_scenes import cutting_in_obstacle, ego_at
 
+import espp_traffic.registry
 from espp_traffic.planning import (
     CONTROL_PERIOD_S,
     Planner,
@@ -54,7 +55,9 @@ def test_builtins_are_registered_and_satisfy_the_protocol(road, sedan) -> None:
 
 
 def test_unknown_planner_lists_the_known_ones() -> None:
-    with pytest.raises(ValueError, match=r"unknown; known planners: .*espp_apf"):
+    with pytest.raises(
+        ValueError, match=r"planner: unknown planner 'no_such_planner'; registered: .*espp_apf"
+    ):
         make_planner("no_such_planner")
 
 
@@ -108,7 +111,7 @@ def _run_user_planner(name: str):
 def test_adding_a_planner_by_name_runs_it_in_the_closed_loop(monkeypatch) -> None:
     """The walkthrough: a user's planner, registered by name, run by ``run_one``; the
     loop reads its record's ``triggered`` and reports when it was first set."""
-    monkeypatch.setattr(reg, "_REGISTRY", dict(reg._REGISTRY))
+    monkeypatch.setattr(reg, "PLANNERS", reg.PLANNERS.copy())
     cls = _lane_keep_brake_class()
     made: list = []
 
@@ -144,8 +147,7 @@ def test_adding_a_planner_by_name_runs_it_in_the_closed_loop(monkeypatch) -> Non
 def test_adding_a_planner_by_entry_point_loads_it_lazily(monkeypatch) -> None:
     """The same planner from an installed package's entry point: listing does not import
     it, making it does, and ``run_one`` gives the same row as the registration by name."""
-    monkeypatch.setattr(reg, "_REGISTRY", dict(reg._REGISTRY))
-    monkeypatch.setattr(reg, "_entry_points_loaded", False)
+    monkeypatch.setattr(reg, "PLANNERS", reg.PLANNERS.copy())
     cls = _lane_keep_brake_class()
     loaded = []
 
@@ -158,7 +160,7 @@ def test_adding_a_planner_by_entry_point_loads_it_lazily(monkeypatch) -> None:
 
         return [SimpleNamespace(name="lane_keep_brake_plugin", load=load)]
 
-    monkeypatch.setattr(reg, "entry_points", fake_entry_points)
+    monkeypatch.setattr(espp_traffic.registry, "entry_points", fake_entry_points)
     assert "lane_keep_brake_plugin" in planner_names()
     assert not loaded  # listing does not import the plugin
     by_entry_point = _run_user_planner("lane_keep_brake_plugin").result
@@ -170,10 +172,11 @@ def test_adding_a_planner_by_entry_point_loads_it_lazily(monkeypatch) -> None:
 
 
 def test_an_entry_point_that_is_not_callable_is_an_error(monkeypatch) -> None:
-    monkeypatch.setattr(reg, "_REGISTRY", dict(reg._REGISTRY))
-    monkeypatch.setattr(reg, "_entry_points_loaded", False)
+    monkeypatch.setattr(reg, "PLANNERS", reg.PLANNERS.copy())
     monkeypatch.setattr(
-        reg, "entry_points", lambda group: [SimpleNamespace(name="broken", load=lambda: 42)]
+        espp_traffic.registry,
+        "entry_points",
+        lambda group: [SimpleNamespace(name="broken", load=lambda: 42)],
     )
     with pytest.raises(ValueError, match=r"broken.*not a callable factory"):
         make_planner("broken")

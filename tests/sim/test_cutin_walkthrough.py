@@ -69,7 +69,7 @@ class SideStep(TriggeredCutin):
 @pytest.fixture
 def side_step(monkeypatch: pytest.MonkeyPatch) -> list[SideStep]:
     """Registers ``side_step`` for one test; collects the generators it makes."""
-    monkeypatch.setattr(cutin_registry, "_REGISTRY", dict(cutin_registry._REGISTRY))
+    monkeypatch.setattr(cutin_registry, "CUTINS", cutin_registry.CUTINS.copy())
     made: list[SideStep] = []
 
     def factory(ctx: CutinContext) -> SideStep:

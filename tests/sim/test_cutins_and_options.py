@@ -24,7 +24,7 @@ from espp_traffic.world import EGO_ID, WorldError
 @pytest.fixture
 def registry(monkeypatch: pytest.MonkeyPatch) -> None:
     """Registrations made by a test are undone after it."""
-    monkeypatch.setattr(cutin_registry, "_REGISTRY", dict(cutin_registry._REGISTRY))
+    monkeypatch.setattr(cutin_registry, "CUTINS", cutin_registry.CUTINS.copy())
 
 
 # ------------------------------------------------------------------ registry

@@ -12,13 +12,14 @@ first time a name is looked up or listed. A scenario names its generator in
 from __future__ import annotations
 
 from collections.abc import Callable
-from importlib.metadata import entry_points
 
+from espp_traffic.registry import Registry
 from espp_traffic.sim.cutins.base import CutinContext, CutinGenerator
 from espp_traffic.sim.cutins.scripted import ScriptedCutin
 from espp_traffic.sim.cutins.sumo import SumoCutin
 
 __all__ = [
+    "CUTINS",
     "ENTRY_POINT_GROUP",
     "CutinFactory",
     "check_cutin_name",
@@ -42,32 +43,9 @@ def _sumo(ctx: CutinContext) -> CutinGenerator:
     return SumoCutin(ctx)
 
 
-_REGISTRY: dict[str, CutinFactory] = {"scripted": _scripted, "sumo": _sumo}
-_entry_points_loaded = False
-
-
-class _LazyEntryPoint:
-    """Defers importing an entry point's module until the generator is made."""
-
-    def __init__(self, name: str, load: Callable[[], object]) -> None:
-        self.name = name
-        self._load = load
-
-    def __call__(self, ctx: CutinContext) -> CutinGenerator:
-        factory = self._load()
-        if not callable(factory):
-            raise ValueError(f"cut-in {self.name!r}: entry point is not a callable factory")
-        return factory(ctx)  # type: ignore[no-any-return]
-
-
-def _load_entry_points() -> None:
-    global _entry_points_loaded
-    if _entry_points_loaded:
-        return
-    _entry_points_loaded = True
-    for ep in entry_points(group=ENTRY_POINT_GROUP):
-        if ep.name not in _REGISTRY:
-            _REGISTRY[ep.name] = _LazyEntryPoint(ep.name, ep.load)
+CUTINS: Registry[CutinFactory] = Registry(
+    "cut-in generator", "cutin", ENTRY_POINT_GROUP, {"scripted": _scripted, "sumo": _sumo}
+)
 
 
 def register_cutin(name: str, factory: CutinFactory, *, replace: bool = False) -> None:
@@ -75,34 +53,19 @@ def register_cutin(name: str, factory: CutinFactory, *, replace: bool = False) -
 
     A name already taken is a ``ValueError`` unless ``replace`` is true.
     """
-    if not isinstance(name, str) or not name or len(name) > 64:
-        raise ValueError(f"name: must be a string of 1-64 characters, got {name!r}")
-    if not all(c.isalnum() or c in "_.-" for c in name):
-        raise ValueError(f"name: {name!r} must be letters, digits, '_', '.', '-'")
-    if not callable(factory):
-        raise ValueError("factory: must be callable with the cut-in context")
-    _load_entry_points()
-    if name in _REGISTRY and not replace:
-        raise ValueError(f"cut-in {name!r} is already registered")
-    _REGISTRY[name] = factory
+    CUTINS.register(name, factory, replace=replace)
 
 
 def cutin_names() -> list[str]:
     """Every registered cut-in generator name, sorted."""
-    _load_entry_points()
-    return sorted(_REGISTRY)
+    return CUTINS.names()
 
 
 def check_cutin_name(name: object) -> str:
     """``name`` if a generator is registered under it, else a ``ValueError`` naming ``cutin``."""
-    known = cutin_names()
-    if not isinstance(name, str) or name not in known:
-        raise ValueError(
-            f"cutin: unknown cut-in generator {name!r}; registered: {', '.join(known)}"
-        )
-    return name
+    return CUTINS.check(name)
 
 
 def make_cutin(name: str, ctx: CutinContext) -> CutinGenerator:
     """A new generator by name for the run of ``ctx``; an unknown name is a ``ValueError``."""
-    return _REGISTRY[check_cutin_name(name)](ctx)
+    return CUTINS.factory(name)(ctx)
