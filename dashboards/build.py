@@ -37,15 +37,31 @@ Choices made here (the contract is silent):
   count in the end bins (as in the batch layer); bins do not move under filters.
 - Without a manifest, the swept parameters are the scenario columns of
   ``runs.csv`` holding more than one distinct value.
-- The paper's table (planner x ego speed) is shown when the manifest's name is
-  ``paper`` or every (planner, ego speed) pair holds exactly one scenario.
+- The paper's table (planner x ego speed) is shown only for the paper's grid:
+  every ego speed is one of the paper's (``espp_traffic.paper.SPEEDS_MPS``, 20,
+  25, 30 and 35 m/s) and every (planner, ego speed) pair holds exactly one
+  run. A sampled study (about one distinct speed per scenario) never shows it,
+  whatever its name.
 - Road geometry for the run explorer: the lane widths of the run's network
   (its ``network`` column), from the manifest's ``roads`` or, for a folder
   written before manifests recorded them, from the network itself; the
   shoulder is each run's ``shoulder_width_m``.
-- Traces are embedded for at most ``MAX_TRACES`` runs (in ``runs.csv`` order),
-  thinned to at most ``MAX_TRACE_STEPS`` time steps each and rounded to
-  ``TRACE_DECIMALS`` decimals, to keep the page small.
+- Traces are embedded for at most ``MAX_TRACES`` runs, worst first
+  (:func:`severity_order`: collisions by impact speed, then errors, then runs
+  without a safe stop, then by smallest distance and TTC), thinned to at most
+  ``MAX_TRACE_STEPS`` time steps each (the first and last step always kept) and
+  rounded to ``TRACE_DECIMALS`` decimals (1 mm), to keep the page small.
+- Plotly is inlined (``plotly_js="inline"``, the page opens anywhere offline) or
+  written once as ``plotly.min.js`` beside the page (``"external"``, a page of
+  the data alone that still opens offline from its folder).
+- Chart and filter titles come from one table, :data:`COLUMN_TITLES` (a
+  readable name; the unit from the column's suffix, as in
+  ``docs/results-schema.md``).
+- ``min_ttc_s`` is clipped at ``TTC_CLIP_S`` on its box plot (runs that never
+  close in have TTCs of thousands of seconds); a note counts the runs above
+  the clip, and the box statistics use every run.
+- The footer names the results folder by its name only, never by its
+  absolute path.
 """
 
 from __future__ import annotations
@@ -71,6 +87,7 @@ import plotly.offline
 from espp_traffic.batch import sink
 from espp_traffic.batch.sink import RUNS_CSV
 from espp_traffic.batch.stats import QUANTILES, write_statistics
+from espp_traffic.paper import SPEEDS_MPS as PAPER_SPEEDS_MPS
 from espp_traffic.schema import RunResult, ScenarioParams, metric_columns
 
 ColumnKind = Literal["str", "int", "float", "bool"]
@@ -78,8 +95,11 @@ ColumnKind = Literal["str", "int", "float", "bool"]
 MAX_DISCRETE_VALUES = 10
 N_CONTINUOUS_BINS = 5
 MAX_TRACES = 200
-MAX_TRACE_STEPS = 1500
-TRACE_DECIMALS = 4
+MAX_TRACE_STEPS = 500
+TRACE_DECIMALS = 3
+TTC_CLIP_S = 10.0
+PLOTLY_JS_FILE = "plotly.min.js"
+PlotlyJs = Literal["inline", "external"]
 DEFAULT_LANE_WIDTHS_M = (4.0, 4.0)
 
 SUMMARY_KINDS: dict[str, ColumnKind] = {
@@ -147,6 +167,58 @@ def scenario_parameter_columns() -> list[str]:
     return [c for c in ScenarioParams.model_fields if c in RunResult.model_fields]
 
 
+#: Readable names of the columns charts and filters show (the unit comes from the suffix).
+COLUMN_TITLES: dict[str, str] = {
+    "ego_speed_mps": "ego speed",
+    "cutter_rel_speed_mps": "cutter speed relative to ego",
+    "gap_m": "cut-in gap",
+    "lat_speed_mps": "cutter peak lateral speed",
+    "cutter_decel_mps2": "cutter braking",
+    "mu": "road friction",
+    "traffic_vph": "background traffic",
+    "sensor_range_m": "sensor range",
+    "shoulder_width_m": "shoulder width",
+    "reaction_time_s": "reaction time",
+    "time_limit_s": "time limit",
+    "sumo_step_s": "SUMO step",
+    "vehicle": "ego vehicle",
+    "cutter_vehicle": "cutter vehicle",
+    "network": "network",
+    "cutin": "cut-in generator",
+    "time_to_stop_s": "time to standstill",
+    "stop_x_m": "standstill position x",
+    "stop_y_m": "standstill lateral position",
+    "max_abs_steer_rad": "largest road-wheel angle",
+    "max_abs_steer_rate_radps": "largest steering rate",
+    "max_abs_heading_rad": "largest heading",
+    "max_abs_lat_accel_mps2": "largest lateral acceleration",
+    "max_abs_sideslip_rad": "largest sideslip",
+    "tyre_saturation_s": "time with a saturated tyre",
+    "min_ttc_s": "smallest time-to-collision",
+    "min_distance_m": "smallest distance to another vehicle",
+    "avg_curvature_1pm": "mean path curvature (AC)",
+    "response_time_s": "response time (RT)",
+    "planner_step_p50_ms": "median planner step time",
+    "planner_step_p99_ms": "99th percentile planner step time",
+    "planner_step_max_ms": "longest planner step time",
+    "collision_time_s": "collision time",
+    "impact_speed_mps": "impact speed",
+    "trigger_time_s": "trigger time",
+    "cutin_gap_m": "measured cut-in gap",
+    "cutin_ttc_s": "measured cut-in TTC",
+    "cutin_peak_lat_speed_mps": "measured cutter peak lateral speed",
+    "t_s": "time from cut-in start",
+    "x_m": "x along the road",
+    "y_m": "y lateral",
+    "heading_rad": "heading",
+    "speed_mps": "speed",
+    "steer_rad": "road-wheel angle",
+    "ay_mps2": "lateral acceleration",
+    "gap_to_cutter_m": "bumper-to-bumper gap to the cutter",
+    "ttc_to_cutter_s": "time-to-collision with the cutter",
+}
+
+
 def unit_of(column: str) -> str:
     """Unit of a column from its name's suffix (``"–"`` for a pure number).
 
@@ -160,13 +232,18 @@ def unit_of(column: str) -> str:
 
 
 def axis_label(column: str) -> str:
-    """Axis title for a column: its name without the unit suffix, then the unit."""
-    base = column
-    for suffix, _ in _UNITS:
-        if column.endswith(suffix):
-            base = column[: -len(suffix)]
-            break
-    return f"{base.replace('_', ' ')} ({unit_of(column)})"
+    """Title of a column: its :data:`COLUMN_TITLES` name (else its name without the
+    unit suffix), then the unit in brackets (none for a pure number)."""
+    base = COLUMN_TITLES.get(column)
+    if base is None:
+        base = column
+        for suffix, _ in _UNITS:
+            if column.endswith(suffix):
+                base = column[: -len(suffix)]
+                break
+        base = base.replace("_", " ")
+    unit = unit_of(column)
+    return base if unit == "–" else f"{base} ({unit})"
 
 
 # --------------------------------------------------------------------------- reading
@@ -416,19 +493,19 @@ def bins_from_summary(summary: list[dict[str, Any]], param: str) -> dict[str, An
 
 
 def is_paper_table(runs: dict[str, list[Any]], manifest: dict[str, Any] | None) -> bool:
-    """Whether the batch is the paper's preset (name ``paper`` or one scenario per cell)."""
-    if manifest is not None and manifest.get("name") == "paper":
-        return True
-    cells: dict[tuple[str, float], set[int]] = {}
-    for p, v, s in zip(runs["planner"], runs["ego_speed_mps"], runs["scenario_index"], strict=True):
-        cells.setdefault((p, v), set()).add(s)
+    """Whether the batch is the paper's grid: every ego speed one of the paper's
+    (:data:`espp_traffic.paper.SPEEDS_MPS`) and one run per (planner, speed) pair,
+    every planner at every speed. ``manifest`` is not consulted: a name says
+    nothing about the grid."""
+    del manifest
     speeds = set(runs["ego_speed_mps"])
+    if not speeds or not speeds <= set(PAPER_SPEEDS_MPS):
+        return False
+    cells: dict[tuple[str, float], int] = {}
+    for p, v in zip(runs["planner"], runs["ego_speed_mps"], strict=True):
+        cells[(p, v)] = cells.get((p, v), 0) + 1
     planners = set(runs["planner"])
-    return (
-        len(cells) == len(speeds) * len(planners)
-        and all(len(s) == 1 for s in cells.values())
-        and len(runs["run_id"]) == len(cells)
-    )
+    return len(cells) == len(speeds) * len(planners) and all(n == 1 for n in cells.values())
 
 
 def statistics_consistent(
@@ -507,12 +584,41 @@ def _check_roads(path: Path, roads: Any) -> None:
             )
 
 
+def _num(v: Any, default: float) -> float:
+    return float(v) if isinstance(v, int | float) and math.isfinite(v) else default
+
+
+def severity_order(runs: dict[str, list[Any]]) -> list[int]:
+    """Row indices of ``runs``, worst first.
+
+    Collisions first (highest ``impact_speed_mps`` first), then error rows, then
+    runs without a safe stop, then the rest; within each group the smallest
+    ``min_distance_m``, then the smallest ``min_ttc_s``, then file order.
+    """
+
+    def key(i: int) -> tuple[int, float, float, float, int]:
+        collision = runs["collision"][i] is True
+        error = runs["status"][i] != "ok"
+        unsafe = runs["safe_stop"][i] is not True
+        group = 0 if collision else 1 if error else 2 if unsafe else 3
+        impact = -_num(runs["impact_speed_mps"][i], 0.0) if collision else 0.0
+        return (
+            group,
+            impact,
+            _num(runs["min_distance_m"][i], math.inf),
+            _num(runs["min_ttc_s"][i], math.inf),
+            i,
+        )
+
+    return sorted(range(len(runs["run_id"])), key=key)
+
+
 def _thin_trace(cols: dict[str, list[Any]]) -> dict[str, list[Any]]:
     """Keep at most ``MAX_TRACE_STEPS`` time steps (every k-th) and round the numbers."""
     times = sorted(set(cols["t_s"]))
     keep_all = len(times) <= MAX_TRACE_STEPS
     if not keep_all:
-        stride = math.ceil(len(times) / MAX_TRACE_STEPS)
+        stride = math.ceil((len(times) - 1) / (MAX_TRACE_STEPS - 1))
         kept = set(times[::stride]) | {times[-1]}
     idx = [i for i, t in enumerate(cols["t_s"]) if keep_all or t in kept]
     out: dict[str, list[Any]] = {}
@@ -548,7 +654,7 @@ class DashboardData:
     def payload(self) -> dict[str, Any]:
         columns = list(self.runs)
         labels = {c: axis_label(c) for c in columns}
-        labels.update({c: axis_label(c) for c in TRACE_KINDS})
+        labels.update({c: axis_label(c) for c in [*TRACE_KINDS, *COLUMN_TITLES]})
         return _jsonable(
             {
                 "title": self.title,
@@ -567,6 +673,8 @@ class DashboardData:
                 "meta": self.meta,
                 "labels": labels,
                 "metrics": metric_columns(),
+                "trace_order": list(self.traces),
+                "ttc_clip_s": TTC_CLIP_S,
             }
         )
 
@@ -630,17 +738,20 @@ def load_results(results_dir: Path) -> DashboardData:
     trace_dir = results_dir / "traces"
     if trace_dir.is_dir():
         n_files = 0
-        for run_id in runs["run_id"]:
+        for i in severity_order(runs):
+            run_id = runs["run_id"][i]
             path = trace_dir / f"{run_id}.csv"
             if path.is_file():
                 n_files += 1
                 if len(traces) < MAX_TRACES:
                     traces[run_id] = _thin_trace(read_trace(path))
         if n_files > MAX_TRACES:
-            notes.append(f"{n_files} traces in the folder; the first {MAX_TRACES} are embedded")
+            notes.append(
+                f"{n_files} traces in the folder; the {MAX_TRACES} worst runs' are embedded"
+            )
 
     meta = {
-        "results_dir": str(results_dir.resolve()),
+        "results_dir": results_dir.resolve().name,
         "built_utc": _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "plotly": plotly.__version__,
     }
@@ -678,13 +789,23 @@ def _script_json(obj: Any) -> str:
     return text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
 
 
-def render_html(data: DashboardData) -> str:
-    """The page: template, style, inlined Plotly, the embedded data and the page script."""
+def render_html(data: DashboardData, plotly_js: PlotlyJs = "inline") -> str:
+    """The page: template, style, Plotly, the embedded data and the page script.
+
+    ``plotly_js="inline"`` embeds Plotly in the page; ``"external"`` loads it from
+    ``plotly.min.js`` in the page's folder (:func:`build_dashboard` writes it).
+    """
+    if plotly_js == "inline":
+        plotly_tag = "<script>\n" + plotly.offline.get_plotlyjs() + "\n</script>"
+    elif plotly_js == "external":
+        plotly_tag = f'<script src="{PLOTLY_JS_FILE}"></script>'
+    else:
+        raise ValueError(f"plotly_js: must be 'inline' or 'external', got {plotly_js!r}")
     page = _asset("template.html")
     replacements = {
         "{{TITLE}}": html.escape(data.title),
         "{{STYLE}}": _asset("dashboard.css"),
-        "{{PLOTLYJS}}": plotly.offline.get_plotlyjs(),
+        "{{PLOTLYJS}}": plotly_tag,
         "{{DATA}}": _script_json(data.payload()),
         "{{SCRIPT}}": _asset("dashboard.js"),
     }
@@ -708,8 +829,21 @@ def _current_umask() -> int:
     return mask
 
 
-def build_dashboard(results_dir: Path, out_file: Path) -> Path:
-    """Build the dashboard of a results folder into one self-contained HTML file.
+def _write_atomic(out_file: Path, text: str) -> None:
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{out_file.name}.", suffix=".tmp", dir=out_file.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.chmod(tmp_name, 0o666 & ~_current_umask())  # mkstemp makes it private (0600)
+        os.replace(tmp_name, out_file)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp_name)
+        raise
+
+
+def build_dashboard(results_dir: Path, out_file: Path, *, plotly_js: PlotlyJs = "inline") -> Path:
+    """Build the dashboard of a results folder into one HTML file.
 
     Parameters
     ----------
@@ -717,6 +851,10 @@ def build_dashboard(results_dir: Path, out_file: Path) -> Path:
         Folder holding ``runs.csv`` and (see the module docstring) the other files.
     out_file
         Page to write; its folder is created if needed. Written atomically.
+    plotly_js
+        ``"inline"`` (default): Plotly inside the page, one self-contained file.
+        ``"external"``: the page loads ``plotly.min.js`` from its own folder,
+        written there too (replaced if present), so a page holds its data only.
 
     Returns
     -------
@@ -729,25 +867,19 @@ def build_dashboard(results_dir: Path, out_file: Path) -> Path:
         If the folder's files are missing, empty or malformed (nothing is written).
     """
     out_file = Path(out_file)
-    text = render_html(load_results(Path(results_dir)))
+    text = render_html(load_results(Path(results_dir)), plotly_js)
     out_file.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{out_file.name}.", suffix=".tmp", dir=out_file.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.chmod(tmp_name, 0o666 & ~_current_umask())  # mkstemp makes it private (0600)
-        os.replace(tmp_name, out_file)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp_name)
-        raise
+    if plotly_js == "external":
+        _write_atomic(out_file.parent / PLOTLY_JS_FILE, plotly.offline.get_plotlyjs())
+    _write_atomic(out_file, text)
     return out_file
 
 
 def cli_dashboard(args: argparse.Namespace) -> int:
-    """``espp-traffic dashboard DIR [--out FILE]`` (default ``DIR/dashboard.html``)."""
+    """``espp-traffic dashboard DIR [--out FILE] [--plotly-js inline|external]``
+    (default ``DIR/dashboard.html``, Plotly inlined)."""
     results_dir = Path(args.dir)
     out = Path(args.out) if args.out else results_dir / "dashboard.html"
-    path = build_dashboard(results_dir, out)
+    path = build_dashboard(results_dir, out, plotly_js=getattr(args, "plotly_js", "inline"))
     print(path)
     return 0

@@ -6,12 +6,18 @@
 //     half   = z / (1 + z^2 / n) * sqrt(p (1 - p) / n + z^2 / (4 n^2)),  p = k / n;
 //   exact two-sided McNemar p-value on the discordant pairs b (a only), c (b only):
 //     p = min(1, 2 * sum_{i <= min(b, c)} C(b + c, i) / 2^(b + c)), 1 when b + c = 0.
+// Holm's step-down adjustment of the m McNemar p-values of the comparison table:
+//   sorted p_(1) <= ... <= p_(m): adj_(i) = max_{j <= i} min(1, (m - j + 1) p_(j)).
 "use strict";
 
 const D = JSON.parse(document.getElementById("dashboard-data").textContent);
 const Z95 = 1.959964;
-const PALETTE = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b",
-  "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"];
+// Outcomes own red and green; planners get colours of neither family.
+const OUTCOME_COLOR = { collision: "#d62728", safe_stop: "#2ca02c" };
+const PALETTE = ["#1f77b4", "#9467bd", "#17becf", "#e377c2", "#bcbd22", "#7f7f7f",
+  "#393b79", "#a6761d"];
+const CUTTER_COLOR = "#ff7f0e";
+const FOOTPRINT_EVERY_S = 1.0;
 const PLOT_CONFIG = { displaylogo: false, responsive: true };
 const OUTCOMES = ["collision", "safe_stop"];
 const OUTCOME_LABEL = { collision: "collision rate", safe_stop: "safe-stop rate" };
@@ -57,6 +63,35 @@ function mcnemarP(b, c) {
   const top = maxOf(logs);
   const tail = Math.exp(top) * logs.reduce((s, v) => s + Math.exp(v - top), 0);
   return Math.min(1, 2 * tail);
+}
+
+function holm(ps) {
+  const m = ps.length;
+  const order = ps.map((p, i) => i).sort((i, j) => ps[i] - ps[j]);
+  const out = new Array(m);
+  let running = 0;
+  order.forEach((idx, rank) => {
+    running = Math.max(running, Math.min(1, (m - rank) * ps[idx]));
+    out[idx] = running;
+  });
+  return out;
+}
+
+// A step of about a hundredth of the range (a power of ten) and the decimals it needs.
+function niceStep(lo, hi) {
+  const span = Math.abs(hi - lo) || Math.abs(lo) || 1;
+  const exp = Math.floor(Math.log10(span)) - 2;
+  return { step: Math.pow(10, exp), decimals: Math.max(0, -exp) };
+}
+
+// The range [lo, hi] widened to the step's grid, so every value stays inside.
+function roundedRange(lo, hi) {
+  const { step, decimals } = niceStep(lo, hi);
+  let a = parseFloat((Math.floor(lo / step) * step).toFixed(decimals));
+  let b = parseFloat((Math.ceil(hi / step) * step).toFixed(decimals));
+  if (a > lo) a = parseFloat((a - step).toFixed(decimals));
+  if (b < hi) b = parseFloat((b + step).toFixed(decimals));
+  return { lo: a, hi: b, step, decimals };
 }
 
 function passesParams(row) {
@@ -173,7 +208,7 @@ function renderHeadline(f) {
     const hi = stats.map((s) => s[`${o}_ci_high`]);
     return {
       type: "bar", name: OUTCOME_LABEL[o], x: planners, y,
-      marker: { color: j === 0 ? "#d62728" : "#2ca02c" },
+      marker: { color: OUTCOME_COLOR[o] },
       error_y: {
         type: "data", symmetric: false, visible: true,
         array: y.map((v, i) => (isNum(v) && isNum(hi[i]) ? hi[i] - v : null)),
@@ -218,16 +253,24 @@ function renderHeadline(f) {
       }
     }
   }
+  const shown = pairs.filter(Boolean);
+  const adjusted = holm(shown.map((r) => (isNum(r.mcnemar_p) ? r.mcnemar_p : 1)));
+  document.getElementById("comparison-note").textContent =
+    "Each pair of planners met the same scenarios. a only: scenarios where the outcome "
+    + "happened to planner a and not to planner b; b only: the reverse (the discordant pairs "
+    + "McNemar's test compares). Holm p: the McNemar p-values adjusted by Holm's step-down "
+    + `method over the ${shown.length} tests of this table (family-wise error rate).`;
   fillTable(document.getElementById("table-comparison"),
     [["planner a", "planner b", "outcome", "n pairs", "rate a", "rate b", "diff (a − b)",
-      "a only", "b only", "McNemar p"].map((text) => ({ text }))],
-    pairs.filter(Boolean).map((r) => [
+      "a only", "b only", "McNemar p", "Holm p"].map((text) => ({ text }))],
+    shown.map((r, i) => [
       cell("td", r.planner_a), cell("td", r.planner_b), cell("td", r.outcome),
       cell("td", String(r.n_pairs), r.n_pairs),
       cell("td", fmt(r.rate_a), r.rate_a), cell("td", fmt(r.rate_b), r.rate_b),
       cell("td", fmt(r.diff), r.diff),
       cell("td", String(r.a_only), r.a_only), cell("td", String(r.b_only), r.b_only),
       cell("td", fmtP(r.mcnemar_p), r.mcnemar_p),
+      cell("td", fmtP(adjusted[i]), adjusted[i]),
     ]));
   return [promise];
 }
@@ -312,7 +355,8 @@ function renderMaps(f) {
 function renderDistributions(f) {
   const grid = document.getElementById("dist-grid");
   const planners = visiblePlanners();
-  return D.metrics.map((m) => {
+  const notes = [];
+  const promises = D.metrics.map((m) => {
     const id = `dist-${m}`;
     let div = document.getElementById(id);
     if (!div) {
@@ -331,12 +375,28 @@ function renderDistributions(f) {
       };
     });
     const layout = {
-      title: chartTitle(m), showlegend: false,
+      title: chartTitle(label(m)), showlegend: false,
       xaxis: { title: { text: "planner" }, type: "category" },
       yaxis: { title: { text: label(m) } }, margin: { t: 45 },
     };
+    if (m === "min_ttc_s") {
+      const all = traces.flatMap((t) => t.y);
+      const above = all.filter((v) => v > D.ttc_clip_s).length;
+      div.dataset.clipped = String(above);
+      if (above > 0) {
+        layout.yaxis.range = [Math.min(0, minOf(all, 0)), D.ttc_clip_s];
+        const text = `${above} of ${all.length} runs above ${D.ttc_clip_s} s (not closing in) `
+          + "lie above the chart; the boxes use every run.";
+        layout.annotations = [{ text, xref: "paper", yref: "paper", x: 0, y: 1.0,
+          xanchor: "left", yanchor: "bottom", showarrow: false, font: { size: 10 } }];
+        layout.margin = { t: 60 };
+        notes.push(`${label(m)}: ${text}`);
+      }
+    }
     return Plotly.react(div, traces, layout, PLOT_CONFIG);
   });
+  document.getElementById("dist-note").textContent = notes.join(" ");
+  return promises;
 }
 
 // ------------------------------------------------------------------ paper table
@@ -373,28 +433,41 @@ function renderPaper(f) {
 }
 
 // ------------------------------------------------------------------ run explorer
+function runLabel(row) {
+  const what = row.collision ? `collision${isNum(row.impact_speed_mps) ? ` at ${row.impact_speed_mps.toFixed(1)} m/s` : ""}`
+    : row.status !== "ok" ? "error" : row.safe_stop ? "safe stop" : "no safe stop";
+  return `${row.run_id} (${what})`;
+}
+
 function renderExplorerOptions(f) {
   const select = document.getElementById("select-run");
-  const ids = f.rows.map((r) => r.run_id).filter((id) => id in D.traces);
+  const passing = new Set(f.rows.map((r) => r.run_id));
+  // worst first: the order the traces were embedded in
+  const ids = D.trace_order.filter((id) => passing.has(id));
   const current = select.value;
   select.replaceChildren(...ids.map((id) => {
     const o = document.createElement("option");
     o.value = id;
-    o.textContent = id;
+    o.textContent = runLabel(ROWS.find((r) => r.run_id === id));
     return o;
   }));
   const note = document.getElementById("explorer-note");
-  const total = Object.keys(D.traces).length;
+  const total = D.trace_order.length;
   note.textContent = total === 0 ? "No traces in this results folder."
-    : `${ids.length} of ${total} traced runs pass the filters.`;
+    : `${ids.length} of ${total} traced runs pass the filters, worst first (collisions by `
+      + "impact speed, errors, no safe stop, then by smallest distance). Body outlines every "
+      + `${FOOTPRINT_EVERY_S} s; the slider places every vehicle at one time.`;
+  const slider = document.getElementById("time-slider");
   if (ids.length === 0) {
-    Plotly.purge("chart-path");
-    Plotly.purge("chart-signals");
+    for (const id of ["chart-path", "chart-signals", "chart-gap"]) Plotly.purge(id);
     document.getElementById("run-info").textContent = "";
+    slider.disabled = true;
     return [];
   }
-  select.value = ids.includes(current) ? current : ids[0];
-  return renderRun(select.value);
+  slider.disabled = false;
+  const keep = ids.includes(current);
+  select.value = keep ? current : ids[0];
+  return renderRun(select.value, keep ? Number(slider.value) : null);
 }
 
 function traceRows(tr) {
@@ -405,13 +478,94 @@ function traceRows(tr) {
   });
 }
 
-function renderRun(runId) {
+// corners of a body (centre x, y, heading, length, width), closed, then a gap
+function outline(r) {
+  const c = Math.cos(r.heading_rad || 0);
+  const s = Math.sin(r.heading_rad || 0);
+  const hl = (r.length_m || 0) / 2;
+  const hw = (r.width_m || 0) / 2;
+  const xs = [];
+  const ys = [];
+  for (const [a, b] of [[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw], [hl, hw]]) {
+    xs.push(r.x_m + a * c - b * s);
+    ys.push(r.y_m + a * s + b * c);
+  }
+  xs.push(null);
+  ys.push(null);
+  return [xs, ys];
+}
+
+function outlines(rows) {
+  const x = [];
+  const y = [];
+  for (const r of rows) {
+    if (!isNum(r.x_m) || !isNum(r.y_m)) continue;
+    const [xs, ys] = outline(r);
+    x.push(...xs);
+    y.push(...ys);
+  }
+  return { x, y };
+}
+
+// the row of `rows` (sorted by t_s) at the last step at or before t (else the first)
+function atTime(rows, t) {
+  let best = rows[0];
+  for (const r of rows) { if (r.t_s <= t + 1e-9) best = r; else break; }
+  return best;
+}
+
+function everySeconds(rows, dt) {
+  const out = [];
+  let next = -Infinity;
+  for (const r of rows) {
+    if (r.t_s >= next - 1e-9) { out.push(r); next = r.t_s + dt; }
+  }
+  return out;
+}
+
+// gap (front of the ego to the rear of the cutter, along x) and TTC (gap over closing speed)
+function gapSeries(ego, cutter) {
+  const byT = new Map(cutter.map((r) => [r.t_s, r]));
+  return ego.map((e) => {
+    const c = byT.get(e.t_s);
+    if (!c) return { t: e.t_s, gap: null, ttc: null };
+    const gap = (c.x_m - c.length_m / 2) - (e.x_m + e.length_m / 2);
+    const closing = e.speed_mps * Math.cos(e.heading_rad || 0)
+      - c.speed_mps * Math.cos(c.heading_rad || 0);
+    return { t: e.t_s, gap, ttc: gap > 0 && closing > 0 ? gap / closing : null };
+  });
+}
+
+function timeLines(row) {
+  const lines = [];
+  if (isNum(row.trigger_time_s)) lines.push({ t: row.trigger_time_s, name: "trigger", color: "#1f77b4" });
+  if (row.collision && isNum(row.collision_time_s)) {
+    lines.push({ t: row.collision_time_s, name: "collision", color: OUTCOME_COLOR.collision });
+  }
+  return lines;
+}
+
+function renderRun(runId, timeIndex) {
   const row = ROWS.find((r) => r.run_id === runId);
   const rows = traceRows(D.traces[runId]);
   const ego = rows.filter((r) => r.role === "ego");
+  const times = ego.map((r) => r.t_s);
+  const slider = document.getElementById("time-slider");
+  slider.max = String(Math.max(0, times.length - 1));
+  const ti = timeIndex === null || timeIndex === undefined || timeIndex > times.length - 1
+    ? times.length - 1 : timeIndex;
+  slider.value = String(ti);
+  const tNow = times[ti];
+  document.getElementById("time-value").textContent = `t = ${fmt(tNow, 2)} s`;
+  const events = [];
+  if (isNum(row.trigger_time_s)) events.push(`trigger at ${fmt(row.trigger_time_s, 2)} s`);
+  if (row.collision && isNum(row.collision_time_s)) {
+    events.push(`collision at ${fmt(row.collision_time_s, 2)} s with ${row.collision_with || "?"}`);
+  }
   document.getElementById("run-info").textContent =
     `planner ${row.planner}, status ${row.status}, end ${row.end_reason || "–"}, `
-    + `collision ${row.collision ? "yes" : "no"}, safe stop ${row.safe_stop ? "yes" : "no"}`;
+    + `collision ${row.collision ? "yes" : "no"}, safe stop ${row.safe_stop ? "yes" : "no"}`
+    + (events.length ? `; ${events.join(", ")}` : "");
 
   const byVehicle = new Map();
   for (const r of rows) {
@@ -419,24 +573,66 @@ function renderRun(runId) {
     if (!byVehicle.has(r.vehicle_id)) byVehicle.set(r.vehicle_id, []);
     byVehicle.get(r.vehicle_id).push(r);
   }
+  const egoColor = colorOf(row.planner);
   const traces = [{
     type: "scatter", mode: "lines", name: `ego (${row.planner})`, x: ego.map((r) => r.x_m),
-    y: ego.map((r) => r.y_m), line: { color: colorOf(row.planner), width: 3 },
+    y: ego.map((r) => r.y_m), line: { color: egoColor, width: 3 },
   }];
+  const egoBodies = outlines(everySeconds(ego, FOOTPRINT_EVERY_S));
+  traces.push({
+    type: "scatter", mode: "lines", name: `ego outline every ${FOOTPRINT_EVERY_S} s`,
+    meta: "footprints-ego", x: egoBodies.x, y: egoBodies.y, fill: "toself",
+    fillcolor: "rgba(31,119,180,0.08)", line: { color: egoColor, width: 1 }, hoverinfo: "skip",
+  });
   let trafficLegend = true;
+  const cutterRows = [];
   for (const [vid, vr] of byVehicle) {
     const cutter = vr[0].role === "cutter";
+    if (cutter) cutterRows.push(...vr);
     traces.push({
       type: "scatter", mode: "lines", name: cutter ? (vid === "cutter" ? "cutter" : `cutter ${vid}`) : "traffic",
       legendgroup: cutter ? vid : "traffic", showlegend: cutter || trafficLegend,
       x: vr.map((r) => r.x_m), y: vr.map((r) => r.y_m),
-      line: cutter ? { color: "#ff7f0e", width: 2, dash: "dash" } : { color: "#aaa", width: 1 },
+      line: cutter ? { color: CUTTER_COLOR, width: 2, dash: "dash" } : { color: "#aaa", width: 1 },
     });
+    if (cutter) {
+      const b = outlines(everySeconds(vr, FOOTPRINT_EVERY_S));
+      traces.push({
+        type: "scatter", mode: "lines", name: `cutter outline every ${FOOTPRINT_EVERY_S} s`,
+        meta: "footprints-cutter", legendgroup: vid, x: b.x, y: b.y, fill: "toself",
+        fillcolor: "rgba(255,127,14,0.08)", line: { color: CUTTER_COLOR, width: 1 },
+        hoverinfo: "skip",
+      });
+    }
     if (!cutter) trafficLegend = false;
   }
+  // every vehicle at the slider's time
+  const now = [atTime(ego, tNow)];
+  for (const vr of byVehicle.values()) {
+    const r = vr.find((x) => Math.abs(x.t_s - tNow) < 1e-9);
+    if (r) now.push(r);
+  }
+  const nowBodies = outlines(now);
+  traces.push({
+    type: "scatter", mode: "lines", name: `bodies at t = ${fmt(tNow, 2)} s`, meta: "bodies-now",
+    x: nowBodies.x, y: nowBodies.y, fill: "toself", fillcolor: "rgba(0,0,0,0.25)",
+    line: { color: "#000", width: 1.5 },
+  });
+  if (isNum(row.trigger_time_s) && ego.length) {
+    const r = atTime(ego, row.trigger_time_s);
+    traces.push({ type: "scatter", mode: "markers", name: `trigger (t = ${fmt(row.trigger_time_s, 2)} s)`,
+      meta: "trigger", x: [r.x_m], y: [r.y_m],
+      marker: { symbol: "triangle-up", size: 13, color: "#1f77b4", line: { color: "#000", width: 1 } } });
+  }
+  if (row.collision && isNum(row.collision_time_s) && ego.length) {
+    const r = atTime(ego, row.collision_time_s);
+    traces.push({ type: "scatter", mode: "markers", name: `ego at collision (t = ${fmt(row.collision_time_s, 2)} s)`,
+      meta: "collision", x: [r.x_m], y: [r.y_m],
+      marker: { symbol: "x", size: 14, color: OUTCOME_COLOR.collision, line: { color: "#000", width: 1 } } });
+  }
   if (isNum(row.stop_x_m) && isNum(row.stop_y_m)) {
-    traces.push({ type: "scatter", mode: "markers", name: "stop point", x: [row.stop_x_m],
-      y: [row.stop_y_m], marker: { symbol: "x", size: 11, color: "#000" } });
+    traces.push({ type: "scatter", mode: "markers", name: "stop point", meta: "stop",
+      x: [row.stop_x_m], y: [row.stop_y_m], marker: { symbol: "square", size: 10, color: "#000" } });
   }
   const xs = rows.map((r) => r.x_m).filter(isNum);
   const x0 = minOf(xs);
@@ -469,21 +665,46 @@ function renderRun(runId) {
   };
   const p1 = Plotly.react("chart-path", traces, pathLayout, PLOT_CONFIG);
 
-  const t = ego.map((r) => r.t_s);
+  const marks = timeLines(row).concat([{ t: tNow, name: "slider", color: "#000", dash: "dot" }]);
+  const vlines = marks.map((m) => ({
+    type: "line", name: m.name, xref: "x", yref: "paper", x0: m.t, x1: m.t, y0: 0, y1: 1,
+    line: { color: m.color, width: 1.5, dash: m.dash || "dash" },
+  }));
   const signals = [["steer_rad", "y"], ["speed_mps", "y2"], ["ay_mps2", "y3"]].map(
-    ([c, ax]) => ({ type: "scatter", mode: "lines", name: c, x: t, y: ego.map((r) => r[c]),
-      xaxis: "x", yaxis: ax }));
+    ([c, ax]) => ({ type: "scatter", mode: "lines", name: c, x: times, y: ego.map((r) => r[c]),
+      xaxis: "x", yaxis: ax, line: { color: egoColor } }));
   const sigLayout = {
-    title: chartTitle(`Ego signals of ${runId}`),
+    title: chartTitle(`Ego signals of ${runId} (dashed: trigger, collision; dotted: slider)`),
     grid: { rows: 3, columns: 1, pattern: "coupled", roworder: "top to bottom" },
     xaxis: { title: { text: label("t_s") } },
     yaxis: { title: { text: label("steer_rad") } },
     yaxis2: { title: { text: label("speed_mps") } },
     yaxis3: { title: { text: label("ay_mps2") } },
-    showlegend: false, margin: { t: 45 },
+    shapes: vlines, showlegend: false, margin: { t: 45 },
   };
   const p2 = Plotly.react("chart-signals", signals, sigLayout, PLOT_CONFIG);
-  return [p1, p2];
+
+  const g = gapSeries(ego, cutterRows.sort((a, b) => a.t_s - b.t_s));
+  const ttcs = g.map((r) => r.ttc).filter(isNum);
+  const gapTraces = [
+    { type: "scatter", mode: "lines", name: "gap", meta: "gap", x: g.map((r) => r.t), y: g.map((r) => r.gap),
+      xaxis: "x", yaxis: "y", line: { color: CUTTER_COLOR } },
+    { type: "scatter", mode: "lines", name: "TTC", meta: "ttc", x: g.map((r) => r.t), y: g.map((r) => r.ttc),
+      xaxis: "x", yaxis: "y2", line: { color: CUTTER_COLOR }, connectgaps: false },
+  ];
+  const ttcTop = ttcs.length && maxOf(ttcs) > D.ttc_clip_s ? D.ttc_clip_s : null;
+  const gapLayout = {
+    title: chartTitle(cutterRows.length ? `Gap and TTC to the cutter in ${runId}`
+      + (ttcTop ? ` (TTC clipped at ${D.ttc_clip_s} s)` : "") : `No cutter in the trace of ${runId}`),
+    grid: { rows: 2, columns: 1, pattern: "coupled", roworder: "top to bottom" },
+    xaxis: { title: { text: label("t_s") } },
+    yaxis: { title: { text: label("gap_to_cutter_m") } },
+    yaxis2: { title: { text: label("ttc_to_cutter_s") }, rangemode: "tozero",
+      ...(ttcTop ? { range: [0, ttcTop] } : {}) },
+    shapes: vlines, showlegend: false, margin: { t: 45 },
+  };
+  const p3 = Plotly.react("chart-gap", gapTraces, gapLayout, PLOT_CONFIG);
+  return [p1, p2, p3];
 }
 
 // ------------------------------------------------------------------ filters and set-up
@@ -512,8 +733,10 @@ function buildFilters() {
     const values = ROWS.map((r) => r[p]);
     if (values.every((v) => v === null || typeof v === "number")) {
       const nums = values.filter(isNum);
-      const lo = minOf(nums);
-      const hi = maxOf(nums);
+      // shown rounded to a hundredth of the range, widened so every run stays inside
+      const r = roundedRange(minOf(nums), maxOf(nums));
+      const lo = r.lo;
+      const hi = r.hi;
       STATE.ranges[p] = { min: lo, max: hi, lo, hi };
       for (const [end, v] of [["min", lo], ["max", hi]]) {
         const lab = document.createElement("label");
@@ -521,8 +744,8 @@ function buildFilters() {
         input.type = "number";
         input.step = "any";
         input.id = `filter-${p}-${end}`;
-        input.value = String(v);
-        input.dataset.default = String(v);
+        input.value = v.toFixed(r.decimals);
+        input.dataset.default = input.value;
         input.addEventListener("change", () => {
           const x = parseFloat(input.value);
           STATE.ranges[p][end] = Number.isFinite(x) ? x : (end === "min" ? -Infinity : Infinity);
@@ -590,7 +813,11 @@ function buildMapControls() {
     s.addEventListener("change", () => { track(renderMaps(filtered())); });
   }
   document.getElementById("select-run").addEventListener("change", (e) => {
-    track(renderRun(e.target.value));
+    track(renderRun(e.target.value, null));
+  });
+  document.getElementById("time-slider").addEventListener("input", (e) => {
+    const id = document.getElementById("select-run").value;
+    if (id) track(renderRun(id, Number(e.target.value)));
   });
 }
 

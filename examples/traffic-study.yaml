@@ -4,8 +4,11 @@
 #
 # Size: n = 1000 scenarios x 4 planners = 4000 runs; measured at 277 runs per
 # minute on 2 workers, 14.5 minutes (docs/results/traffic-study/README.md).
-# Change sampling.n to resize the study (seeds derive from the scenario index, so
-# a larger n keeps the smaller study's scenarios as its first ones).
+# Changing sampling.n draws a new study: a Latin hypercube of n points is laid
+# out for that n, so a larger n does not keep the smaller study's scenarios
+# (scenario 0 itself changes with n; seeds derive from the scenario index only).
+# To grow a study in place, keeping its scenarios as the first ones, sample it
+# with the nested scrambled Sobol sequence instead: sampling: {method: sobol}.
 name: traffic-study
 planners: [cpf_cs, apf_fb, apf_no_lr, espp_apf]
 seed: 2024

@@ -7,9 +7,6 @@ closed forms (``dashboard_fixtures.wilson_ref``, scipy's binomial test).
 
 from __future__ import annotations
 
-import shutil
-import tempfile
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -17,8 +14,6 @@ import dashboard_fixtures as fx
 import numpy as np
 import pandas as pd
 import pytest
-from selenium import webdriver
-from selenium.webdriver.chrome.service import Service
 from selenium.webdriver.support.ui import Select, WebDriverWait
 
 from dashboards.build import build_dashboard
@@ -26,21 +21,6 @@ from espp_traffic.schema import metric_columns
 
 pytestmark = pytest.mark.browser
 
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMEDRIVER = Path("/usr/bin/chromedriver")
-
-
-CHROME_FLAGS = (
-    "--headless=new",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-dev-shm-usage",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-    "--window-size=1400,1000",
-)
 CHART_IDS = [
     "chart-rates",
     "map-0",
@@ -50,26 +30,6 @@ CHART_IDS = [
     "chart-path",
     "chart-signals",
 ]
-
-
-@pytest.fixture(scope="module")
-def driver() -> Iterator[Any]:
-    missing = [str(p) for p in (CHROMIUM, CHROMEDRIVER) if not p.exists()]
-    if missing:  # a browser test fails without its browser: never a silent skip
-        pytest.fail(f"{', '.join(missing)} missing: run scripts/install-browser.sh (as root)")
-    profile = tempfile.mkdtemp(prefix="espp-chromium-")
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = str(CHROMIUM)
-    for flag in CHROME_FLAGS:
-        opts.add_argument(flag)
-    opts.add_argument(f"--user-data-dir={profile}")
-    opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-    drv = webdriver.Chrome(service=Service(str(CHROMEDRIVER)), options=opts)
-    try:
-        yield drv
-    finally:
-        drv.quit()
-        shutil.rmtree(profile, ignore_errors=True)
 
 
 @pytest.fixture(scope="module")
@@ -131,6 +91,17 @@ def table(drv: Any, element_id: str) -> list[list[str]]:
     )
 
 
+def holm_ref(ps: list[float]) -> list[float]:
+    """Holm's step-down adjusted p-values, written from the definition: for the i-th
+    smallest p (1-based), max over j <= i of min(1, (m - j + 1) p_(j))."""
+    m = len(ps)
+    order = sorted(range(m), key=lambda i: ps[i])
+    out = [0.0] * m
+    for rank, idx in enumerate(order):
+        out[idx] = max(min(1.0, (m - j) * ps[order[j]]) for j in range(rank + 1))
+    return out
+
+
 def severe_logs(drv: Any) -> list[dict[str, Any]]:
     return [e for e in drv.get_log("browser") if e["level"] == "SEVERE"]
 
@@ -190,7 +161,7 @@ def test_headline_and_tables_hold_the_csv_numbers(driver: Any, main: tuple[fx.Ba
     assert len(shown) == len(batch.comparison) == 6
     for row, (_, want) in zip(shown, batch.comparison.iterrows(), strict=True):
         assert row[:3] == [want["planner_a"], want["planner_b"], want["outcome"]]
-        got = [float(v) for v in row[3:]]
+        got = [float(v) for v in row[3:10]]
         assert got == pytest.approx(
             [
                 want[c]
@@ -234,8 +205,8 @@ def test_outcome_maps_hold_the_cell_rates(driver: Any, main: tuple[fx.Batch, Pat
             assert [[None if v is None else pytest.approx(v) for v in r] for r in want] == trace[
                 "z"
             ]
-            assert fig["layout"]["titles"]["xaxis"] == "gap (m)"
-            assert fig["layout"]["titles"]["yaxis"] == "lat speed (m/s)"
+            assert fig["layout"]["titles"]["xaxis"] == "cut-in gap (m)"
+            assert fig["layout"]["titles"]["yaxis"] == "cutter peak lateral speed (m/s)"
 
 
 def test_distributions_hold_each_planners_values(driver: Any, main: tuple[fx.Batch, Path]) -> None:
@@ -284,10 +255,12 @@ def test_range_filter_recomputes_rates_intervals_and_mcnemar(
     shown = table(driver, "table-comparison")
     for row, (_, w) in zip(shown, want.iterrows(), strict=True):
         assert row[:3] == [w["planner_a"], w["planner_b"], w["outcome"]]
-        got = [float(v) for v in row[3:]]
+        got = [float(v) for v in row[3:10]]
         cols = ("n_pairs", "rate_a", "rate_b", "diff", "a_only", "b_only", "mcnemar_p")
         assert got == pytest.approx([w[c] for c in cols])
-    assert any(float(r[-1]) < 1.0 for r in shown)  # the p-values are not all trivial
+    assert any(float(r[9]) < 1.0 for r in shown)  # the p-values are not all trivial
+    holm = holm_ref([float(r[9]) for r in shown])
+    assert [float(r[10]) for r in shown] == pytest.approx(holm)
     # the distribution charts follow the filter too
     trace = figure(driver, "dist-max_abs_steer_rad")["data"][0]
     ok = sub[(sub["planner"] == "cpf_cs") & (sub["status"] == "ok")]
@@ -310,29 +283,29 @@ def test_run_explorer_draws_the_trace_and_the_road(
     ego = trace[trace["role"] == "ego"]
     cutter = trace[trace["role"] == "cutter"]
     path = figure(driver, "chart-path")
-    assert path["data"][0]["x"] == pytest.approx(ego["x_m"].tolist(), abs=1e-4)
-    assert path["data"][0]["y"] == pytest.approx(ego["y_m"].tolist(), abs=1e-4)
-    assert path["data"][1]["name"] == "cutter"
-    assert path["data"][1]["y"] == pytest.approx(cutter["y_m"].tolist(), abs=1e-4)
+    assert path["data"][0]["x"] == pytest.approx(ego["x_m"].tolist(), abs=1e-3)
+    assert path["data"][0]["y"] == pytest.approx(ego["y_m"].tolist(), abs=1e-3)
+    by_name = {t["name"]: t for t in path["data"]}
+    assert by_name["cutter"]["y"] == pytest.approx(cutter["y_m"].tolist(), abs=1e-3)
     run = batch.runs[batch.runs["run_id"] == "espp_apf-0"].iloc[0]
-    assert path["data"][2]["x"] == [pytest.approx(run["stop_x_m"])]
+    assert by_name["stop point"]["x"] == [pytest.approx(run["stop_x_m"])]
     shapes = path["layout"]["shapes"]
     band = [s for s in shapes if s["type"] == "rect"]
     assert [(s["y0"], s["y1"]) for s in band] == [(-3.5, 0)]
     lines = sorted(s["y0"] for s in shapes if s["type"] == "line")
     assert lines == [-3.5, 0, 4, 8]
-    assert path["layout"]["titles"]["xaxis"] == "x (m)"
-    assert path["layout"]["titles"]["yaxis"] == "y (m)"
+    assert path["layout"]["titles"]["xaxis"] == "x along the road (m)"
+    assert path["layout"]["titles"]["yaxis"] == "y lateral (m)"
     signals = figure(driver, "chart-signals")
     for i, col in enumerate(("steer_rad", "speed_mps", "ay_mps2")):
-        assert signals["data"][i]["x"] == pytest.approx(ego["t_s"].tolist(), abs=1e-4)
-        assert signals["data"][i]["y"] == pytest.approx(ego[col].tolist(), abs=1e-4)
+        assert signals["data"][i]["x"] == pytest.approx(ego["t_s"].tolist(), abs=1e-3)
+        assert signals["data"][i]["y"] == pytest.approx(ego[col].tolist(), abs=1e-3)
     titles = signals["layout"]["titles"]
     assert (titles["xaxis"], titles["yaxis"], titles["yaxis2"], titles["yaxis3"]) == (
-        "t (s)",
-        "steer (rad)",
+        "time from cut-in start (s)",
+        "road-wheel angle (rad)",
         "speed (m/s)",
-        "ay (m/s²)",
+        "lateral acceleration (m/s²)",
     )
     # the explorer lists only traced runs that pass the filters (cpf_cs-1 has 0.8 m/s)
     rerender(driver, lambda: set_input(driver, "filter-lat_speed_mps-max", "0.7"))

@@ -83,16 +83,17 @@ def test_embedded_json_cannot_close_the_script(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("column", "label"),
     [
-        ("gap_m", "gap (m)"),
+        ("gap_m", "cut-in gap (m)"),
         ("ego_speed_mps", "ego speed (m/s)"),
-        ("max_abs_lat_accel_mps2", "max abs lat accel (m/s²)"),
-        ("max_abs_steer_rate_radps", "max abs steer rate (rad/s)"),
-        ("max_abs_steer_rad", "max abs steer (rad)"),
-        ("time_to_stop_s", "time to stop (s)"),
-        ("avg_curvature_1pm", "avg curvature (1/m)"),
-        ("planner_step_p50_ms", "planner step p50 (ms)"),
-        ("traffic_vph", "traffic (veh/h)"),
-        ("mu", "mu (–)"),
+        ("max_abs_lat_accel_mps2", "largest lateral acceleration (m/s²)"),
+        ("max_abs_steer_rate_radps", "largest steering rate (rad/s)"),
+        ("max_abs_steer_rad", "largest road-wheel angle (rad)"),
+        ("time_to_stop_s", "time to standstill (s)"),
+        ("avg_curvature_1pm", "mean path curvature (AC) (1/m)"),
+        ("planner_step_p50_ms", "median planner step time (ms)"),
+        ("traffic_vph", "background traffic (veh/h)"),
+        ("mu", "road friction"),
+        ("some_new_column_m", "some new column (m)"),
     ],
 )
 def test_axis_labels_carry_the_unit_of_the_suffix(column: str, label: str) -> None:
@@ -193,9 +194,24 @@ def test_a_malformed_road_in_the_manifest_is_refused(tmp_path: Path) -> None:
 def test_paper_table_is_detected(tmp_path: Path) -> None:
     paper = fx.write_batch(tmp_path / "p", runs=fx.make_paper_runs(), manifest=False, traces=[])
     assert load_results(paper.path).paper_table is True
-    named = fx.write_batch(tmp_path / "n", manifest={"name": "paper"}, traces=[])
-    assert load_results(named.path).paper_table is True
     assert load_results(fx.write_batch(tmp_path / "m", traces=[]).path).paper_table is False
+
+
+def test_paper_table_is_not_shown_for_a_sampled_study(tmp_path: Path) -> None:
+    # one run per (planner, speed) as in the paper's grid, but 12 sampled speeds, and a
+    # name that says "paper": a sampled study, whose table would have a column per speed
+    runs = fx.make_runs(error_run=None)
+    runs["ego_speed_mps"] = [20.0 + 15.0 * s / 11 + 1e-3 for s in runs["seed"] - 1000]
+    sampled = fx.write_batch(tmp_path / "s", runs=runs, manifest={"name": "paper"}, traces=[])
+    assert len(set(sampled.runs["ego_speed_mps"])) == 12
+    assert load_results(sampled.path).paper_table is False
+    # the paper's speeds, but two scenarios per (planner, speed): not the paper's grid
+    grid = fx.make_paper_runs()
+    twice = pd.concat(
+        [grid, grid.assign(run_id=grid["run_id"] + "b", scenario_index=grid["scenario_index"] + 4)]
+    )
+    doubled = fx.write_batch(tmp_path / "d", runs=twice, manifest=False, traces=[])
+    assert load_results(doubled.path).paper_table is False
 
 
 def test_stale_statistics_are_flagged(batch: fx.Batch) -> None:
