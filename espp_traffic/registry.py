@@ -36,12 +36,15 @@ class Registry(Generic[F]):
         self.kind = kind
         self.field = field
         self.group = group
+        self._builtins: dict[str, F] = dict(builtins)
         self._factories: dict[str, F] = dict(builtins)
         self._entry_points: dict[str, EntryPoint] | None = None
 
     def copy(self) -> Registry[F]:
         """A registry with the same factories whose entry points are read anew."""
-        return Registry(self.kind, self.field, self.group, self._factories)
+        copy = Registry(self.kind, self.field, self.group, self._builtins)
+        copy._factories = dict(self._factories)
+        return copy
 
     def _plugins(self) -> dict[str, EntryPoint]:
         if self._entry_points is None:
@@ -58,6 +61,15 @@ class Registry(Generic[F]):
             raise ValueError(f"{self.kind} {name!r} is already registered")
         self._plugins().pop(name, None)
         self._factories[name] = factory
+
+    def registered_in_code(self) -> dict[str, F]:
+        """The factories :meth:`register` added or replaced (not the built-ins, not
+        the entry points), by name: what a new process lacks until it registers them."""
+        return {
+            name: f
+            for name, f in self._factories.items()
+            if self._builtins.get(name) is not f and name not in self._plugins()
+        }
 
     def names(self) -> list[str]:
         """Every registered name (built-in, registered in code, or entry point), sorted."""

@@ -54,7 +54,7 @@ FORBIDDEN_OWN = {
 LAYERS: tuple[tuple[str, ...], ...] = (
     # shared data and the files shipped with the package
     (
-        "espp_traffic.__init__",
+        "espp_traffic._version",
         "espp_traffic.road",
         "espp_traffic.types",
         "espp_traffic.schema",
@@ -76,7 +76,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("espp_traffic.harness", "espp_traffic.sim"),
     ("espp_traffic.loop",),
     ("espp_traffic.runner",),
-    ("espp_traffic.batch", "espp_traffic.paper"),
+    # the package's own module offers load_results, a reader of the batch layer
+    ("espp_traffic.batch", "espp_traffic.paper", "espp_traffic.__init__"),
     # the thin shells: the command line, the REST service, the dashboard
     ("espp_traffic.cli", "api", "dashboards"),
 )

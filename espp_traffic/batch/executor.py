@@ -17,6 +17,14 @@ Local (the default)
     wall-clock ``time_limit_s`` is stopped the same way (its worker is killed
     and replaced).
 
+    Workers never re-run the parent's ``__main__`` (a script's top level, where
+    a plain script without an ``if __name__ == "__main__":`` guard would start
+    the batch again in every worker). What a worker needs from the parent
+    travels to it instead: the planners and cut-in generators registered in
+    code (``register_planner``; by reference when their module is importable,
+    which the worker then imports, by value with ``cloudpickle`` when they live
+    in the script) and a ``run_fn`` given as a callable.
+
 Dask (``scheduler="tcp://host:port"``)
     The same runs go to a ``distributed.Client`` as tasks calling the same
     :func:`execute_run`; results are written as they complete. A process-wide
@@ -42,17 +50,22 @@ import multiprocessing
 import multiprocessing.connection
 import os
 import signal
+import sys
 import threading
 import time
+import types
 import uuid
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from espp_traffic.batch.spec import BatchSpec, TracePolicy, load_spec
 from espp_traffic.schema import RunResult, RunSpec, scenario_columns
+
+if TYPE_CHECKING:
+    from espp_traffic.batch.results import Results
 
 #: the run function used when ``run_fn`` is not given (imported in the workers only)
 DEFAULT_RUN_FN = "espp_traffic.runner:run_one"
@@ -71,6 +84,14 @@ _SINGLE_THREAD_ENV = {
 
 RunFn = Callable[..., Any]
 RunFnRef = RunFn | str
+
+#: the registries whose code-registered entries the workers receive: module, attribute
+_CODE_REGISTRIES = (
+    ("espp_traffic.planning.registry", "PLANNERS"),
+    ("espp_traffic.sim.cutins.registry", "CUTINS"),
+)
+#: one worker start at a time swaps ``sys.modules["__main__"]`` (see _without_main)
+_START_LOCK = threading.Lock()
 
 
 @dataclass(frozen=True, slots=True)
@@ -103,6 +124,14 @@ class BatchOutcome:
     total: int
     out_dir: Path
     stopped: bool = False
+
+    def results(self) -> Results:
+        """The results folder as typed DataFrames (runs, summary, comparison, events),
+        read through the one reader: :func:`espp_traffic.batch.results.load_results`
+        (statistics the folder lacks are computed in memory, nothing is written)."""
+        from espp_traffic.batch.results import load_results
+
+        return load_results(self.out_dir)
 
 
 @dataclass(slots=True)
@@ -206,9 +235,92 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _worker_main(conn: multiprocessing.connection.Connection, run_fn: RunFnRef | None) -> None:
-    """A worker process: receive ``(index, spec, traces, limit)``, send a RunRecord."""
+def code_registered() -> list[tuple[str, str, str, bytes]]:
+    """What this process registered in code, pickled for the workers.
+
+    ``(registry module, attribute, name, cloudpickle of the factory)`` for every
+    entry of the planner and cut-in registries that :meth:`Registry.register` added
+    (a registry module not imported here has none).
+
+    Raises
+    ------
+    ValueError
+        If a factory cannot be pickled, naming it.
+    """
+    import cloudpickle
+
+    out = []
+    for module, attr in _CODE_REGISTRIES:
+        mod = sys.modules.get(module)
+        if mod is None:
+            continue
+        registry = getattr(mod, attr)
+        for name, factory in registry.registered_in_code().items():
+            try:
+                blob = cloudpickle.dumps(factory)
+            except Exception as exc:
+                raise ValueError(
+                    f"{registry.field}: the {registry.kind} {name!r} registered in code "
+                    f"cannot be sent to the worker processes ({exc}); register it from a "
+                    "module the workers can import"
+                ) from None
+            out.append((module, attr, name, blob))
+    return out
+
+
+def _register_in_worker(registered: list[tuple[str, str, str, bytes]]) -> None:
+    import cloudpickle
+
+    for module, attr, name, blob in registered:
+        if module == "espp_traffic.planning.registry":
+            from espp_traffic.planning import registry as planning_registry
+
+            registry: Any = getattr(planning_registry, attr)
+        else:
+            from espp_traffic.sim.cutins import registry as cutin_registry
+
+            registry = getattr(cutin_registry, attr)
+        registry.register(name, cloudpickle.loads(blob), replace=True)
+
+
+@contextlib.contextmanager
+def _without_main() -> Any:
+    """Start processes with the ``spawn`` method without their re-running ``__main__``.
+
+    ``spawn`` re-imports the parent's main script in each child (the reason for
+    the ``__main__`` guard); while a worker starts, ``sys.modules["__main__"]`` is
+    an empty module, so the child is told of no main script to run.
+    """
+    with _START_LOCK:
+        main = sys.modules.get("__main__")
+        sys.modules["__main__"] = types.ModuleType("__main__")
+        try:
+            yield
+        finally:
+            if main is not None:
+                sys.modules["__main__"] = main
+
+
+def _worker_main(
+    conn: multiprocessing.connection.Connection,
+    run_fn: RunFnRef | bytes | None,
+    registered: list[tuple[str, str, str, bytes]] | None = None,
+) -> None:
+    """A worker process: register what the parent registered in code, then receive
+    ``(index, spec, traces, limit)`` and send a RunRecord."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the supervisor's to handle
+    try:
+        _register_in_worker(registered or [])
+        if isinstance(run_fn, bytes):
+            import cloudpickle
+
+            run_fn = cloudpickle.loads(run_fn)
+    except Exception as exc:  # the parent reports the worker's death before any run
+        # a text exit code: multiprocessing writes it to stderr, the exit code is 1
+        raise SystemExit(
+            f"espp-traffic worker: could not load what the batch registered in code: {exc}"
+        ) from None
+    assert not isinstance(run_fn, bytes)
     with contextlib.suppress(Exception):  # a failure is reported per run by execute_run
         resolve_run_fn(run_fn)  # import the runner once, before the first run
     while True:
@@ -242,9 +354,15 @@ def _describe_exit(code: int | None) -> str:
 class _Slot:
     """One worker process of the local pool and the run it holds."""
 
-    def __init__(self, ctx: Any, run_fn: RunFnRef | None) -> None:
+    def __init__(
+        self,
+        ctx: Any,
+        run_fn: RunFnRef | bytes | None,
+        registered: list[tuple[str, str, str, bytes]],
+    ) -> None:
         self._ctx = ctx
         self._run_fn = run_fn
+        self._registered = registered
         self.proc: Any = None
         self.conn: Any = None
         self.task: tuple[int, RunSpec] | None = None
@@ -254,13 +372,17 @@ class _Slot:
     def _start(self) -> None:
         parent, child = self._ctx.Pipe(duplex=True)
         self.proc = self._ctx.Process(
-            target=_worker_main, args=(child, self._run_fn), daemon=True, name="espp-worker"
+            target=_worker_main,
+            args=(child, self._run_fn, self._registered),
+            daemon=True,
+            name="espp-worker",
         )
         # the child inherits the environment at start; a value the user set is kept
         added = {k: v for k, v in _SINGLE_THREAD_ENV.items() if k not in os.environ}
         os.environ.update(added)
         try:
-            self.proc.start()
+            with _without_main():
+                self.proc.start()
         finally:
             for k in added:
                 os.environ.pop(k, None)
@@ -305,7 +427,13 @@ def _run_local(
 ) -> bool:
     ctx = multiprocessing.get_context("spawn")
     pending = deque(todo)
-    slots = [_Slot(ctx, run_fn) for _ in range(min(n_workers, len(pending)))]
+    registered = code_registered()
+    sent_fn: RunFnRef | bytes | None = run_fn
+    if run_fn is not None and not isinstance(run_fn, str):
+        import cloudpickle
+
+        sent_fn = cloudpickle.dumps(run_fn)  # by value when it lives in the main script
+    slots = [_Slot(ctx, sent_fn, registered) for _ in range(min(n_workers, len(pending)))]
     limit = spec.time_limit_s
     stopped = False
     lost_before_start = 0  # consecutive runs whose worker died before beginning them
@@ -341,8 +469,7 @@ def _run_local(
                     if lost_before_start >= _MAX_LOST_BEFORE_START:
                         raise RuntimeError(
                             f"workers: {lost_before_start} worker processes in a row died "
-                            f"before starting a run ({record.reason}); see their stderr. A batch "
-                            "must be started from an importable script or module (not stdin)."
+                            f"before starting a run ({record.reason}); see their stderr."
                         )
                 elif record is not None:
                     lost_before_start = 0

@@ -53,7 +53,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic_core import PydanticUndefined
 
-from espp_traffic import __version__
+from espp_traffic._version import __version__
 from espp_traffic.batch.spec import (
     BatchSpec,
     Choice,

@@ -319,13 +319,15 @@ def compare(runs: pd.DataFrame, planners: list[str]) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=COMPARISON_COLUMNS)
 
 
-def write_statistics(out_dir: str | Path) -> tuple[Path, Path]:
-    """Read ``runs.csv`` (and the manifest, when there) and write the two tables.
+def compute_statistics(out_dir: str | Path) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The two tables of ``out_dir`` (from ``runs.csv`` and the manifest, when there),
+    in memory: what :func:`write_statistics` writes, without writing anything.
 
     Returns
     -------
-    (Path, Path)
-        ``summary.csv`` and ``comparison.csv``.
+    (DataFrame, DataFrame)
+        The summary and the comparison, columns ``SUMMARY_COLUMNS`` and
+        ``COMPARISON_COLUMNS``.
     """
     out = Path(out_dir)
     if not (out / RUNS_CSV).is_file():
@@ -339,7 +341,20 @@ def write_statistics(out_dir: str | Path) -> tuple[Path, Path]:
     else:
         planners = list(dict.fromkeys(runs["planner"]))
         bins = _bins_from_data(runs)
+    return summarize(runs, planners, bins), compare(runs, planners)
+
+
+def write_statistics(out_dir: str | Path) -> tuple[Path, Path]:
+    """Read ``runs.csv`` (and the manifest, when there) and write the two tables.
+
+    Returns
+    -------
+    (Path, Path)
+        ``summary.csv`` and ``comparison.csv``.
+    """
+    out = Path(out_dir)
+    summary, comparison = compute_statistics(out)
     summary_path, comparison_path = out / SUMMARY_CSV, out / COMPARISON_CSV
-    summarize(runs, planners, bins).to_csv(summary_path, index=False, na_rep="")
-    compare(runs, planners).to_csv(comparison_path, index=False, na_rep="")
+    summary.to_csv(summary_path, index=False, na_rep="")
+    comparison.to_csv(comparison_path, index=False, na_rep="")
     return summary_path, comparison_path
