@@ -9,6 +9,7 @@ values transcribed in ``PAPER_TABLE_III``).
 
 from __future__ import annotations
 
+import math
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -146,8 +147,130 @@ def to_markdown(table: pd.DataFrame, backend: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot_paths(results_dir: Path, runs: pd.DataFrame, out_dir: Path) -> list[Path]:
-    """One PNG per speed: each planner's ego path with lanes, shoulder and the cutter."""
+#: seconds between the body outlines drawn on a path plot
+OUTLINE_EVERY_S = 1.0
+
+
+def _at_time(rows: pd.DataFrame, t_s: float) -> pd.Series:
+    """The row of ``rows`` (one vehicle, sorted by time) at the last step at or before
+    ``t_s`` (the first one before it starts)."""
+    before = rows[rows["t_s"] <= t_s + 1e-9]
+    return before.iloc[-1] if not before.empty else rows.iloc[0]
+
+
+def _outline_xy(row: pd.Series) -> list[tuple[float, float]]:
+    """The four corners of a body from its centre, heading, length and width."""
+    c, s = math.cos(row["heading_rad"]), math.sin(row["heading_rad"])
+    hl, hw = row["length_m"] / 2.0, row["width_m"] / 2.0
+    return [
+        (row["x_m"] + a * c - b * s, row["y_m"] + a * s + b * c)
+        for a, b in ((hl, hw), (-hl, hw), (-hl, -hw), (hl, -hw))
+    ]
+
+
+def _every(rows: pd.DataFrame, dt_s: float) -> pd.DataFrame:
+    keep, next_t = [], -math.inf
+    for i, t in enumerate(rows["t_s"]):
+        if t >= next_t - 1e-9:
+            keep.append(i)
+            next_t = t + dt_s
+    return rows.iloc[keep]
+
+
+def path_figure(
+    results_dir: Path, runs: pd.DataFrame, speed: float, *, equal_aspect: bool = False
+) -> Any:
+    """The figure of one speed: one panel per planner with the lanes, the shoulder,
+    the ego's and the cutter's paths, their body outlines every ``OUTLINE_EVERY_S``,
+    the ego at the trigger (``^``) and at the collision (``X``) when the run has them.
+
+    ``equal_aspect`` draws metres alike on both axes (the panels get flat: a run
+    covers some 200 m along the road and 12 m across it).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Polygon
+
+    fig, axes = plt.subplots(
+        len(PLANNERS), 1, figsize=(10, 2.2 * len(PLANNERS)), sharex=not equal_aspect
+    )
+    x_range: list[float] = []
+    for ax, planner in zip(axes, PLANNERS, strict=True):
+        sel = runs[(runs["planner"] == planner) & (runs["ego_speed_mps"] == speed)]
+        if sel.empty:
+            continue
+        row = sel.iloc[0]
+        trace_file = results_dir / "traces" / f"{row['run_id']}.csv"
+        shoulder = float(row["shoulder_width_m"])
+        ax.axhspan(-shoulder, 0.0, color="orange", alpha=0.25, label="shoulder")
+        ax.axhspan(0.0, 8.0, color="0.85", alpha=0.6)
+        for y, style in ((0.0, "-"), (4.0, "--"), (8.0, "-")):
+            ax.axhline(y, color="0.3", lw=0.8, ls=style)
+        ax.axhline(-shoulder, color="0.3", lw=0.8)
+        if trace_file.is_file():
+            tr = pd.read_csv(trace_file)
+            ego = tr[tr["role"] == "ego"].sort_values("t_s")
+            cut = tr[tr["role"] == "cutter"].sort_values("t_s")
+            ax.plot(cut["x_m"], cut["y_m"], color="tab:blue", lw=1.5, label="cutter")
+            ax.plot(ego["x_m"], ego["y_m"], color="tab:green", lw=2.0, label="ego")
+            x_range += [float(tr["x_m"].min()), float(tr["x_m"].max())]
+            for rows, color, name in ((ego, "tab:green", "ego"), (cut, "tab:blue", "cutter")):
+                for k, (_, r) in enumerate(_every(rows, OUTLINE_EVERY_S).iterrows()):
+                    ax.add_patch(
+                        Polygon(
+                            _outline_xy(r),
+                            closed=True,
+                            facecolor=color,
+                            edgecolor=color,
+                            alpha=0.3,
+                            lw=0.8,
+                            label=f"{name} every {OUTLINE_EVERY_S:g} s" if k == 0 else None,
+                        )
+                    )
+            marks = (
+                ("trigger_time_s", True, "^", "black", "trigger"),
+                ("collision_time_s", bool(row["collision"]), "X", "red", "collision"),
+            )
+            for column, wanted, marker, color, name in marks:
+                t = row.get(column)
+                if wanted and t is not None and not pd.isna(t) and not ego.empty:
+                    at = _at_time(ego, float(t))
+                    ax.plot(
+                        [at["x_m"]],
+                        [at["y_m"]],
+                        ls="none",
+                        marker=marker,
+                        ms=9,
+                        color=color,
+                        mec="black",
+                        label=f"{name} ({float(t):.2f} s)",
+                        zorder=5,
+                    )
+        outcome = "collision" if row["collision"] else row["end_reason"]
+        if row["safe_stop"]:
+            outcome = "safe stop"
+        ax.set_title(f"{PLANNER_LABELS[planner]} at {speed:.0f} m/s: {outcome}", fontsize=9)
+        ax.set_ylabel("y [m]")
+        ax.set_ylim(-shoulder - 1.0, 9.0)
+        if equal_aspect:
+            ax.set_aspect("equal", adjustable="box")
+        ax.legend(loc="upper right", fontsize=6, ncol=4)
+    if equal_aspect and x_range:
+        for ax in axes:
+            ax.set_xlim(min(x_range), max(x_range))
+    axes[-1].set_xlabel("x [m]")
+    fig.tight_layout()
+    fig.subplots_adjust(left=0.08)
+    return fig
+
+
+def plot_paths(
+    results_dir: Path, runs: pd.DataFrame, out_dir: Path, *, equal_aspect: bool = False
+) -> list[Path]:
+    """One PNG per speed (:func:`path_figure`): each planner's ego path with lanes,
+    shoulder, the cutter, body outlines and the trigger and collision markers."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -156,35 +279,7 @@ def plot_paths(results_dir: Path, runs: pd.DataFrame, out_dir: Path) -> list[Pat
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
     for speed in SPEEDS_MPS:
-        fig, axes = plt.subplots(len(PLANNERS), 1, figsize=(10, 2.2 * len(PLANNERS)), sharex=True)
-        for ax, planner in zip(axes, PLANNERS, strict=True):
-            sel = runs[(runs["planner"] == planner) & (runs["ego_speed_mps"] == speed)]
-            if sel.empty:
-                continue
-            row = sel.iloc[0]
-            trace_file = results_dir / "traces" / f"{row['run_id']}.csv"
-            shoulder = float(row["shoulder_width_m"])
-            ax.axhspan(-shoulder, 0.0, color="orange", alpha=0.25, label="shoulder")
-            ax.axhspan(0.0, 8.0, color="0.85", alpha=0.6)
-            for y, style in ((0.0, "-"), (4.0, "--"), (8.0, "-")):
-                ax.axhline(y, color="0.3", lw=0.8, ls=style)
-            ax.axhline(-shoulder, color="0.3", lw=0.8)
-            if trace_file.is_file():
-                tr = pd.read_csv(trace_file)
-                ego = tr[tr["role"] == "ego"]
-                cut = tr[tr["role"] == "cutter"]
-                ax.plot(cut["x_m"], cut["y_m"], color="tab:blue", lw=1.5, label="cutter")
-                ax.plot(ego["x_m"], ego["y_m"], color="tab:green", lw=2.0, label="ego")
-            outcome = "collision" if row["collision"] else row["end_reason"]
-            if row["safe_stop"]:
-                outcome = "safe stop"
-            ax.set_title(f"{PLANNER_LABELS[planner]} at {speed:.0f} m/s: {outcome}", fontsize=9)
-            ax.set_ylabel("y [m]")
-            ax.set_ylim(-shoulder - 1.0, 9.0)
-        axes[-1].set_xlabel("x [m]")
-        axes[0].legend(loc="upper right", fontsize=7, ncol=3)
-        fig.tight_layout()
-        fig.subplots_adjust(left=0.08)
+        fig = path_figure(results_dir, runs, speed, equal_aspect=equal_aspect)
         path = out_dir / f"paths_{speed:.0f}mps.png"
         fig.savefig(path, dpi=110)
         plt.close(fig)

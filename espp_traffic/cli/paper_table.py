@@ -16,6 +16,11 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     p.add_argument("--out", metavar="FILE", help="write the table (Markdown) to FILE")
     p.add_argument("--plots", metavar="DIR", help="write one path plot per planner and speed")
     p.add_argument(
+        "--equal-aspect",
+        action="store_true",
+        help="with --plots: the same scale on both axes (metres alike along and across)",
+    )
+    p.add_argument(
         "--results", metavar="DIR", help="keep the batch's results folder here (default: temp)"
     )
     p.add_argument("--workers", type=int, default=None)
@@ -27,11 +32,13 @@ def main(args: argparse.Namespace) -> int:
 
     from espp_traffic.paper import plot_paths, run_paper_table, to_markdown
 
+    if args.equal_aspect and not args.plots:
+        raise ValueError("--equal-aspect: draws the path plots, give --plots DIR too")
     out_dir = Path(args.results) if args.results else None
     table, folder = run_paper_table(args.backend, workers=args.workers, out_dir=out_dir)
     if args.plots:
         runs = pd.read_csv(folder / "runs.csv")
-        for path in plot_paths(folder, runs, Path(args.plots)):
+        for path in plot_paths(folder, runs, Path(args.plots), equal_aspect=args.equal_aspect):
             print(f"wrote {path}")
     text = to_markdown(table, args.backend)
     if args.out:
