@@ -214,8 +214,8 @@ COLUMN_TITLES: dict[str, str] = {
     "speed_mps": "speed",
     "steer_rad": "road-wheel angle",
     "ay_mps2": "lateral acceleration",
-    "gap_to_cutter_m": "bumper-to-bumper gap to the cutter",
-    "ttc_to_cutter_s": "time-to-collision with the cutter",
+    "gap_to_cutter_m": "gap to cutter",
+    "ttc_to_cutter_s": "TTC to cutter",
 }
 
 

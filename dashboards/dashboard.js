@@ -661,7 +661,7 @@ function renderRun(runId, timeIndex) {
     title: chartTitle(`Path of ${runId}`),
     xaxis: { title: { text: label("x_m") } },
     yaxis: { title: { text: label("y_m") }, range: [lowY - 1, highY + 1] },
-    shapes, margin: { t: 45 }, legend: { orientation: "h" },
+    shapes, margin: { t: 45, b: 110 }, legend: { orientation: "h", y: -0.3 },
   };
   const p1 = Plotly.react("chart-path", traces, pathLayout, PLOT_CONFIG);
 
@@ -694,7 +694,8 @@ function renderRun(runId, timeIndex) {
   ];
   const ttcTop = ttcs.length && maxOf(ttcs) > D.ttc_clip_s ? D.ttc_clip_s : null;
   const gapLayout = {
-    title: chartTitle(cutterRows.length ? `Gap and TTC to the cutter in ${runId}`
+    title: chartTitle(cutterRows.length
+      ? `Gap (ego front to cutter rear, along x) and TTC (gap / closing speed) in ${runId}`
       + (ttcTop ? ` (TTC clipped at ${D.ttc_clip_s} s)` : "") : `No cutter in the trace of ${runId}`),
     grid: { rows: 2, columns: 1, pattern: "coupled", roworder: "top to bottom" },
     xaxis: { title: { text: label("t_s") } },

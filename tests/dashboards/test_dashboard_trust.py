@@ -303,8 +303,8 @@ def test_explorer_outlines_slider_gap_and_ttc(driver: Any, sampled: Any) -> None
         assert g == pytest.approx(15.3 - 5 * t, abs=1e-6)
         assert ttc == pytest.approx((15.3 - 5 * t) / 5, abs=1e-6)
     titles = figure(driver, "chart-gap")["layout"]["titles"]
-    assert titles["yaxis"] == "bumper-to-bumper gap to the cutter (m)"
-    assert titles["yaxis2"] == "time-to-collision with the cutter (s)"
+    assert titles["yaxis"] == "gap to cutter (m)"
+    assert titles["yaxis2"] == "TTC to cutter (s)"
     assert severe_logs(driver) == []
 
 
