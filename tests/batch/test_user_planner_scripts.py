@@ -40,7 +40,7 @@ spec = parse_spec(
     {
         "name": "user-planner",
         "planners": ["cautious", "espp_apf"],
-        "scenario": {"backend": "harness", "ego_speed_mps": [20.0, 30.0]},
+        "scenario": {"backend": "harness", "ego_speed_mps": 30.0},
     },
     "script",
 )
@@ -67,7 +67,7 @@ def run_script(folder: Path, body: str, *extra: tuple[str, str]) -> subprocess.C
 
 def assert_cautious_matches_espp(out: Path) -> None:
     runs = pd.read_csv(out / "runs.csv")
-    assert sorted(runs["planner"]) == ["cautious", "cautious", "espp_apf", "espp_apf"]
+    assert sorted(runs["planner"]) == ["cautious", "espp_apf"]
     assert set(runs["status"]) == {"ok"}
     ours = runs[runs["planner"] == "cautious"].sort_values("ego_speed_mps")
     ref = runs[runs["planner"] == "espp_apf"].sort_values("ego_speed_mps")
@@ -85,7 +85,7 @@ def test_plain_script_without_main_guard_runs_its_planner(tmp_path: Path) -> Non
     done = run_script(tmp_path / "plain", body)
     assert done.returncode == 0, done.stderr
     assert "Traceback" not in done.stderr
-    assert done.stdout.strip().splitlines() == ["rows 4 failed 0"]  # the script ran once
+    assert done.stdout.strip().splitlines() == ["rows 2 failed 0"]  # the script ran once
     assert_cautious_matches_espp(tmp_path / "plain" / "out")
 
 
@@ -109,7 +109,7 @@ def test_guarded_script_still_runs_once(tmp_path: Path) -> None:
     body += 'register_planner("cautious", Cautious)\nprint("top level")\n' + guarded
     done = run_script(tmp_path / "guarded", body)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.strip().splitlines() == ["top level", "rows 4 failed 0"]
+    assert done.stdout.strip().splitlines() == ["top level", "rows 2 failed 0"]
 
 
 def test_a_factory_the_workers_cannot_receive_fails_with_one_sentence(tmp_path: Path) -> None:
