@@ -77,6 +77,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("espp_traffic.loop",),
     ("espp_traffic.runner",),
     ("espp_traffic.batch", "espp_traffic.paper"),
+    # exports for other tools (SUMO replay bundle, OpenSCENARIO), from a run or a results folder
+    ("espp_traffic.export",),
     # the thin shells: the command line, the REST service, the dashboard
     ("espp_traffic.cli", "api", "dashboards"),
 )

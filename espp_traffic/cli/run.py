@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Any
 
 from espp_traffic.cli._common import (
@@ -28,6 +29,11 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     p.add_argument("--traffic", type=float, default=0.0, help="vehicles per hour per lane")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--fcd", metavar="FILE", help="write SUMO's FCD output")
+    p.add_argument(
+        "--bundle",
+        metavar="OUT",
+        help="write a SUMO replay bundle (network, vTypes, FCD, replay.sumocfg) to OUT",
+    )
     p.set_defaults(handler=main)
 
 
@@ -52,7 +58,20 @@ def main(args: argparse.Namespace) -> int:
             vehicle=args.vehicle,
         ),
     )
-    options: dict[str, Any] = {"fcd_file": args.fcd} if args.fcd else {}
-    out = run_one(spec, trace=bool(args.trace), **options)
+    if args.bundle:
+        from pathlib import Path
+
+        from espp_traffic.export.sumo_bundle import bundle_run
+
+        if args.fcd:
+            raise ValueError("--fcd: the bundle holds the run's FCD (OUT/fcd.xml); give one")
+        out, bundle = bundle_run(spec, Path(args.bundle))
+        # on stderr, so that --json prints the row alone on stdout
+        print(
+            f"wrote {bundle.directory}; play it with: sumo-gui -c {bundle.config}", file=sys.stderr
+        )
+    else:
+        options: dict[str, Any] = {"fcd_file": args.fcd} if args.fcd else {}
+        out = run_one(spec, trace=bool(args.trace), **options)
     write_run_trace(out, args.trace)
     return print_run(out, args.json, None, width=26)

@@ -27,7 +27,14 @@ from espp_traffic.schema import ScenarioParams
 from espp_traffic.sim.connection import SumoConnection
 from espp_traffic.sim.network import Frame, NetworkLayout
 from espp_traffic.sim.options import SumoOptions
-from espp_traffic.sim.traffic import CUTTER_TYPE, EGO_TYPE, ROUTE_ID, write_route_file
+from espp_traffic.sim.traffic import (
+    CUTTER_TYPE,
+    EGO_TYPE,
+    ROUTE_ID,
+    vehicle_types,
+    write_route_file,
+    write_vtype_file,
+)
 from espp_traffic.vehicle.params import VehicleParams
 from espp_traffic.world import CUTTER_ID, EGO_ID, WorldError
 
@@ -61,24 +68,35 @@ class Insertion:
         lane = options.ego_lane
         self.ego_sumo_lane = layout.travel_lanes[lane].index
         self.cutter_sumo_lane = layout.travel_lanes[lane + 1].index
+        self.insert_time_s: float | None = None  # SUMO's time once ego and cutter are in
 
-    def write_route_file(self, directory: Path) -> Path:
-        """The run's vTypes, route and flows in ``directory``; returns the file."""
+    def vehicle_types(self) -> list[str]:
+        """The run's ``<vType>`` lines (ego, cutter, traffic)."""
         sc = self.scenario
         lane = self.options.ego_lane
-        return write_route_file(
-            directory / ROUTE_FILE,
-            edge_id=self.layout.edge_id,
-            travel_lanes=tuple(t.index for t in self.layout.travel_lanes),
+        return vehicle_types(
             ego=self.ego_params,
             cutter=self.cutter_params,
             traffic=self.options.traffic,
-            traffic_vph=sc.traffic_vph,
             ego_speed_mps=sc.ego_speed_mps,
             lane_speed_mps=self.layout.travel_lanes[lane].speed_mps,
             lat_speed_mps=sc.lat_speed_mps,
             cutter_dy_m=self.road.lane_centres_m[lane] - self.road.lane_centres_m[lane + 1],
         )
+
+    def write_route_file(self, directory: Path) -> Path:
+        """The run's vTypes, route and flows in ``directory``; returns the file."""
+        return write_route_file(
+            directory / ROUTE_FILE,
+            edge_id=self.layout.edge_id,
+            travel_lanes=tuple(t.index for t in self.layout.travel_lanes),
+            types=self.vehicle_types(),
+            traffic_vph=self.scenario.traffic_vph,
+        )
+
+    def write_vtype_file(self, path: Path) -> Path:
+        """The run's vTypes alone, as a SUMO additional file (what replaying the FCD needs)."""
+        return write_vtype_file(path, self.vehicle_types())
 
     def warmup_s(self) -> float:
         """How long the flows run before the insertion (0 without traffic)."""
@@ -139,6 +157,7 @@ class Insertion:
             v.setLaneChangeMode(vid, 0)
             v.setSpeed(vid, speed)
         t_insert = conn.time()
+        self.insert_time_s = t_insert
         x0 = v.getPosition(EGO_ID)[0]
         while True:
             t_since = conn.time() - t_insert

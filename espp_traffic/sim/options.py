@@ -21,6 +21,11 @@ from espp_traffic.control.mpc import CONTROL_PERIOD_S
 from espp_traffic.sim.connection import DRIVERS, Driver
 from espp_traffic.sim.traffic import TrafficParams
 
+#: The files a run with ``replay_dir`` writes there (``SumoOptions.replay_dir``).
+REPLAY_FCD = "fcd.xml"
+REPLAY_VTYPES = "vtypes.add.xml"
+REPLAY_INFO = "replay.json"
+
 Trigger = Literal["gap", "ttc"]
 TRIGGERS: tuple[Trigger, ...] = ("gap", "ttc")
 
@@ -41,6 +46,14 @@ class SumoOptions:
         whole multiple of it.
     fcd_file
         Write SUMO's floating-car data (every vehicle, every step) there.
+    replay_dir
+        Write what replaying the run in SUMO needs into this folder (created):
+        the FCD (``fcd.xml``), the vTypes it names as an additional file
+        (``vtypes.add.xml``) and ``replay.json`` (the network file, the step
+        length, the lateral resolution, the frame offsets and SUMO's times at
+        the ego's insertion and at the takeover), written at the takeover.
+        :func:`espp_traffic.export.sumo_bundle.write_bundle` makes a replay
+        bundle of them (``docs/sumo.md``). Not together with ``fcd_file``.
     takeover_time_s, takeover_distance_m
         The takeover comes ``takeover_time_s`` after the ego's insertion, or,
         when ``takeover_distance_m`` is given, once the ego has driven that far.
@@ -74,6 +87,7 @@ class SumoOptions:
 
     control_period_s: float = CONTROL_PERIOD_S  # paper Table II, T_s
     fcd_file: Path | None = None
+    replay_dir: Path | None = None
     takeover_time_s: float = 1.0
     takeover_distance_m: float | None = None
     cutin_lead_s: float = 1.0
@@ -92,6 +106,14 @@ class SumoOptions:
         _in("control_period_s", self.control_period_s, 1e-4, 0.1, "s")
         if self.fcd_file is not None and not isinstance(self.fcd_file, Path):
             object.__setattr__(self, "fcd_file", Path(self.fcd_file))
+        if self.replay_dir is not None:
+            if not isinstance(self.replay_dir, Path):
+                object.__setattr__(self, "replay_dir", Path(self.replay_dir))
+            if self.fcd_file is not None:
+                raise ValueError(
+                    "replay_dir: the FCD goes to replay_dir/fcd.xml; give fcd_file or "
+                    "replay_dir, not both"
+                )
         _in("takeover_time_s", self.takeover_time_s, 0.0, 60.0, "s")
         if self.takeover_distance_m is not None:
             _in("takeover_distance_m", self.takeover_distance_m, 0.0, 2000.0, "m")

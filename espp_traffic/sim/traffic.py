@@ -154,23 +154,18 @@ def cutter_lat_accel_mps2(lat_speed_mps: float, dy_m: float) -> float:
     return max(0.5, 1.5 * 2.0 * lat_speed_mps**2 / max(abs(dy_m), 0.1))
 
 
-def write_route_file(
-    path: str | Path,
+def vehicle_types(
     *,
-    edge_id: str,
-    travel_lanes: tuple[int, ...],
     ego: VehicleParams,
     cutter: VehicleParams,
     traffic: TrafficParams,
-    traffic_vph: float,
     ego_speed_mps: float,
     lane_speed_mps: float,
     lat_speed_mps: float,
     cutter_dy_m: float,
-) -> Path:
-    """Write the run's vehicle types, route and traffic flows; return the path."""
-    lines = ["<routes>"]
-    lines.append(_body_type(EGO_TYPE, ego, minGap="2.5", tau="1.0"))
+) -> list[str]:
+    """The run's three ``<vType>`` elements (ego, cutter, traffic), one XML line each."""
+    lines = [_body_type(EGO_TYPE, ego, minGap="2.5", tau="1.0")]
     lines.append(
         _body_type(
             CUTTER_TYPE,
@@ -217,6 +212,30 @@ def write_route_file(
         )
         + "/>"
     )
+    return lines
+
+
+def write_vtype_file(path: str | Path, types: list[str]) -> Path:
+    """Write ``types`` (from :func:`vehicle_types`) as a SUMO additional file; return the path.
+
+    The FCD names these types; loaded with ``-a`` beside the FCD, they let SUMO
+    replay it (``--device.fcd-replay.files``, ``docs/sumo.md``).
+    """
+    out = Path(path)
+    out.write_text("\n".join(["<additional>", *types, "</additional>"]) + "\n", encoding="utf-8")
+    return out
+
+
+def write_route_file(
+    path: str | Path,
+    *,
+    edge_id: str,
+    travel_lanes: tuple[int, ...],
+    types: list[str],
+    traffic_vph: float,
+) -> Path:
+    """Write the run's vehicle types (:func:`vehicle_types`), route and traffic flows."""
+    lines = ["<routes>", *types]
     lines.append("    <route " + _attrs(id=ROUTE_ID, edges=edge_id) + "/>")
     if traffic_vph > 0.0:
         rate = traffic_vph / 3600.0

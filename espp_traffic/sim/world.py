@@ -29,6 +29,7 @@ Any SUMO exception becomes a :class:`~espp_traffic.world.WorldError`.
 
 from __future__ import annotations
 
+import json
 import math
 import shutil
 import tempfile
@@ -43,7 +44,7 @@ from espp_traffic.sim.convert import cg_to_sumo, planner_to_sumo, sumo_to_cg
 from espp_traffic.sim.cutins import CutinConfig, CutinGenerator, make_cutin
 from espp_traffic.sim.insertion import Insertion
 from espp_traffic.sim.network import network_path, read_network, road_from_layout
-from espp_traffic.sim.options import SumoOptions
+from espp_traffic.sim.options import REPLAY_FCD, REPLAY_INFO, REPLAY_VTYPES, SumoOptions
 from espp_traffic.sim.perception import Perception, Seen
 from espp_traffic.types import EgoState, ObstacleState
 from espp_traffic.vehicle.params import vehicle_params
@@ -237,6 +238,8 @@ class SumoWorld:
             cmd += ["-r", str(self._tmp / "run.rou.xml")]
         if opt.fcd_file is not None:
             cmd += ["--fcd-output", str(opt.fcd_file)]
+        if opt.replay_dir is not None:
+            cmd += ["--fcd-output", str(opt.replay_dir / REPLAY_FCD)]
         return cmd + list(opt.sumo_args)
 
     def ego_front_x_m(self, ego: EgoState) -> float:
@@ -290,6 +293,9 @@ class SumoWorld:
         self._tmp = Path(tempfile.mkdtemp(prefix="espp-sumo-"))
         try:
             self.insertion.write_route_file(self._tmp)
+            if self.options.replay_dir is not None:
+                self.options.replay_dir.mkdir(parents=True, exist_ok=True)
+                self.insertion.write_vtype_file(self.options.replay_dir / REPLAY_VTYPES)
             self.connection.start(self.sumo_command())
             self._started = True
             return self.connection.guarded("preparing the run", self._prepare)
@@ -300,6 +306,8 @@ class SumoWorld:
     def _prepare(self) -> EgoState:
         self._tau0 = 0.0
         self._tau0 = self.insertion.run_to_takeover(self.connection)
+        if self.options.replay_dir is not None:
+            self._write_replay_info(self.options.replay_dir / REPLAY_INFO)
         # the takeover: t_s = 0 from here on
         self._t_sumo = 0.0
         self._t_ctrl = 0.0
@@ -309,6 +317,21 @@ class SumoWorld:
         self.perception.refresh(self._t_sumo, self._ego)
         self.cutin_generator.at_control_step(0.0, self._ego, first=True)
         return self._ego
+
+    def _write_replay_info(self, path: Path) -> None:
+        """What a replay of the FCD needs beside it (``SumoOptions.replay_dir``)."""
+        info = {
+            "run_id": self.spec.run_id,
+            "network_file": str(self.net_file),
+            "step_length_s": self.step_s,
+            "lateral_resolution_m": self.options.lateral_resolution_m,
+            "frame_x_offset_m": self.frame.x_offset_m,
+            "frame_y_offset_m": self.frame.y_offset_m,
+            # SUMO's FCD stamps the state after a step with the step's start time
+            "insert_fcd_time_s": (self.insertion.insert_time_s or 0.0) - self.step_s,
+            "takeover_fcd_time_s": self._tau0 - self.step_s,
+        }
+        path.write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
 
     def perceive(self, vid: str, t_s: float) -> ObstacleState | None:
         """A vehicle's perceived state at ``t_s`` (None if SUMO does not hold it near the ego)."""
