@@ -42,6 +42,7 @@ def test_every_sub_command_has_its_module():
             "run",
             "batch",
             "replay",
+            "export-xosc",
             "serve",
             "dashboard",
         ]

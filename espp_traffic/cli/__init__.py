@@ -18,6 +18,7 @@ from espp_traffic import __version__
 from espp_traffic.cli import (
     batch,
     dashboard,
+    export_xosc,
     paper_table,
     replay,
     run,
@@ -27,7 +28,7 @@ from espp_traffic.cli import (
 )
 
 #: The sub-commands in the order ``--help`` lists them.
-COMMANDS = (vehicle_report, scene, paper_table, run, batch, replay, serve, dashboard)
+COMMANDS = (vehicle_report, scene, paper_table, run, batch, replay, export_xosc, serve, dashboard)
 
 
 def build_parser() -> argparse.ArgumentParser:
