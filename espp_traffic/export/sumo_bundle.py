@@ -169,19 +169,24 @@ def write_bundle(
     out_dir: Path,
     spec: RunSpec,
     trace_start_s: float | None = None,
+    *,
+    run_error: str | None = None,
 ) -> ReplayBundle:
     """Make the replay bundle of a run that wrote ``replay_dir`` (see the module docstring).
 
     ``trace_start_s`` is the ``t_s`` of the run's first trace row (the
     takeover, counted from the cut-in's start); it fixes the time offset
     between trace and FCD (None: unknown, no trace). A run that ended before
-    its takeover left no ``replay.json``: a ``ValueError``.
+    its takeover left no ``replay.json``: a ``ValueError`` (with ``run_error``,
+    the run's own error, when it failed).
     """
     info_path = replay_dir / REPLAY_INFO
     fcd_path = replay_dir / REPLAY_FCD
     if not info_path.is_file() or not fcd_path.is_file():
+        why = f" ({run_error})" if run_error else ""
         raise ValueError(
-            f"bundle: run {spec.run_id!r} ended before its takeover; there is nothing to replay"
+            f"bundle: run {spec.run_id!r} ended before its takeover{why}; "
+            "there is nothing to replay"
         )
     info: dict[str, Any] = json.loads(info_path.read_text(encoding="utf-8"))
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -241,7 +246,7 @@ def bundle_run(
         if out.trace is not None and len(out.trace):
             write_trace(out_dir, spec.run_id, out.trace, path=out_dir / TRACE)
             start = float(out.trace["t_s"].iloc[0])
-        bundle = write_bundle(Path(tmp), out_dir, spec, start)
+        bundle = write_bundle(Path(tmp), out_dir, spec, start, run_error=out.result.error)
     return out, bundle
 
 
@@ -267,7 +272,8 @@ def bundle_stored_run(
         run_fn = partial(run_one, replay_dir=Path(tmp))
         result = folder.replay(run_id, out_dir / TRACE, run_fn=run_fn)
         start = _trace_start_s(result.trace_path)
-        bundle = write_bundle(Path(tmp), out_dir, result.spec, start)
+        error = result.new.get("error") or None
+        bundle = write_bundle(Path(tmp), out_dir, result.spec, start, run_error=error)
     return result, bundle
 
 

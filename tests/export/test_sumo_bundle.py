@@ -150,6 +150,8 @@ def test_bundles_refuse_what_they_cannot_replay(tmp_path, capsys):
     harness = RunSpec(run_id="h", planner="espp_apf", seed=0, scenario=ScenarioParams())
     with pytest.raises(ValueError, match="bundle: run 'h' ran on the 'harness' backend"):
         bundle_run(harness, tmp_path / "h")
+    with pytest.raises(ValueError, match=r"before its takeover \(ValueError: ego_start_x_m"):
+        bundle_run(SPEC, tmp_path / "early", ego_start_x_m=9000.0)  # an error row, no replay
     with pytest.raises(ValueError, match=r"replay_dir: .* not both"):
         SumoOptions(fcd_file=Path("f.xml"), replay_dir=tmp_path)
     assert cli_main(["run", "--bundle", str(tmp_path / "x"), "--fcd", "f.xml"]) == 2
