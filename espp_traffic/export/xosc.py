@@ -34,7 +34,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from espp_traffic.road import Road
 from espp_traffic.world import EGO_ID
@@ -102,7 +102,8 @@ def _vertices(
     return tuple(out), speed0
 
 
-def _opendrive(road: Road, name: str):  # type: ignore[no-untyped-def]
+def _opendrive(road: Road, name: str) -> Any:
+    """The run's road as a ``scenariogeneration.xodr.OpenDrive`` (module docstring)."""
     from scenariogeneration import xodr
 
     planview = xodr.PlanView(road.x_start_m, road.y_upper_m, 0.0)

@@ -146,6 +146,18 @@ def test_a_stored_batch_run_is_bundled_by_replay_without_changing_its_row(tmp_pa
     assert {"ego", "cutter"} <= {vid for _, vid in _fcd(tmp_path / "played.xml")}
 
 
+def test_run_bundle_writes_the_bundle_and_keeps_json_on_stdout(tmp_path, capsys):
+    out = tmp_path / "run-bundle"
+    assert cli_main(["run", "--bundle", str(out), "--json", "--ego-speed", "25"]) == 0
+    captured = capsys.readouterr()
+    row = json.loads(captured.out)  # the row alone
+    assert row["ego_speed_mps"] == 25.0 and "replay.sumocfg" in captured.err
+    info = json.loads((out / INFO).read_text())
+    assert info["spec"]["scenario"]["ego_speed_mps"] == 25.0
+    assert {"ego", "cutter"} <= set(info["vehicle_ids"])
+    assert _play(out, tmp_path / "played.xml").returncode == 0
+
+
 def test_bundles_refuse_what_they_cannot_replay(tmp_path, capsys):
     harness = RunSpec(run_id="h", planner="espp_apf", seed=0, scenario=ScenarioParams())
     with pytest.raises(ValueError, match="bundle: run 'h' ran on the 'harness' backend"):
