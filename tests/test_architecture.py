@@ -78,6 +78,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("espp_traffic.runner",),
     # the package's own module offers load_results, a reader of the batch layer
     ("espp_traffic.batch", "espp_traffic.paper", "espp_traffic.__init__"),
+    # exports for other tools (SUMO replay bundle, OpenSCENARIO), from a run or a results folder
+    ("espp_traffic.export",),
     # the thin shells: the command line, the REST service, the dashboard
     ("espp_traffic.cli", "api", "dashboards"),
 )
