@@ -42,6 +42,7 @@ def test_every_sub_command_has_its_module():
             "run",
             "batch",
             "replay",
+            "schema",
             "serve",
             "dashboard",
         ]
@@ -114,3 +115,46 @@ def test_the_print_scan_sees_a_print(tmp_path):
     probe = tmp_path / "probe.py"
     probe.write_text("def f():\n    print('x')\n")
     assert _prints(probe) == [2]
+
+
+CHOICE_FLAGS = [
+    ("scene", "--planner"),
+    ("scene", "--vehicle"),
+    ("run", "--planner"),
+    ("run", "--vehicle"),
+    ("run", "--network"),
+    ("run", "--cutin"),
+    ("vehicle-report", "--vehicle"),
+    ("paper-table", "--backend"),
+]
+
+
+def test_every_choice_flag_is_listed_here():
+    """A flag with choices that this file does not name fails here, so it gets its test."""
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    found = [
+        (name, a.option_strings[-1])
+        for name, p in sub.choices.items()
+        for a in p._actions
+        if a.choices is not None and a.option_strings
+    ]
+    assert sorted(found) == sorted(CHOICE_FLAGS)
+
+
+@pytest.mark.parametrize(("command", "flag"), CHOICE_FLAGS)
+def test_a_wrong_choice_fails_at_parsing_with_the_choices(capsys, command, flag):
+    with pytest.raises(SystemExit) as stop:
+        main([command, flag, "no_such_name"])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert "invalid choice: 'no_such_name'" in err
+    assert all(f"'{name}'" in err for name in _choices(command, flag))
+
+
+def test_a_bad_number_names_the_field_without_pydantic_noise(capsys):
+    assert main(["run", "--ego-speed", "99"]) == 2
+    err = capsys.readouterr().err
+    assert (
+        err == "espp-traffic run: error: ego_speed_mps: Input should be less than or equal to 45\n"
+    )

@@ -38,13 +38,21 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
 import annotated_types
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from espp_traffic.resources import presets_dir
 from espp_traffic.schema import ScenarioParams
@@ -225,8 +233,9 @@ def _parse_entry(raw: object, where: str) -> Entry:
             )
         try:
             return _DIST_MODELS[kind].model_validate(raw)  # type: ignore[return-value]
-        except ValueError as exc:
-            raise ValueError(f"{where}: invalid {kind} distribution: {exc}") from None
+        except ValidationError as exc:
+            problems = "; ".join(str(i) for i in spec_issues(exc, _DIST_MODELS[kind]))
+            raise ValueError(f"{where}: invalid {kind} distribution: {problems}") from None
     if isinstance(raw, list | tuple):
         if not raw:
             raise ValueError(f"{where}: an empty list has no value to run")
@@ -295,11 +304,21 @@ class BatchSpec(_Strict):
     """A batch: planners x sampled scenarios, with a master seed."""
 
     name: str = Field(min_length=1, max_length=100)
-    planners: list[str] = Field(min_length=1)
+    planners: list[str] = Field(
+        min_length=1,
+        description="planners to compare (registered names)",
+        json_schema_extra=lambda schema: _planners_schema(schema),
+    )
     seed: int = Field(0, ge=0, le=2**63 - 1, description="master seed")
     sampling: Sampling = Field(default_factory=Sampling)
-    scenario: dict[str, Entry] = Field(default_factory=dict)
-    planner_params: dict[str, Entry] = Field(default_factory=dict)
+    scenario: dict[str, Entry] = Field(
+        default_factory=dict,
+        json_schema_extra=lambda schema: _replace(schema, scenario_json_schema()),
+    )
+    planner_params: dict[str, Entry] = Field(
+        default_factory=dict,
+        json_schema_extra=lambda schema: _replace(schema, planner_params_json_schema()),
+    )
     traces: TracePolicy = "failures"
     time_limit_s: float | None = Field(
         600.0, gt=0.0, le=86_400.0, description="wall-clock limit per run; null = none"
@@ -361,6 +380,7 @@ class BatchSpec(_Strict):
                 raise ValueError(f"{where}: parameter names must be non-empty strings")
             entry = _parse_entry(value, where)
             _check_entry(entry, PLANNER_PARAM_DOMAIN, where)
+            _check_planner_param(key, entry, where)
             out[key] = entry
         return out
 
@@ -378,6 +398,70 @@ class BatchSpec(_Strict):
                             f"distribution; give a list of values or use method random or lhs"
                         )
         return self
+
+
+def _replace(schema: dict[str, Any], new: dict[str, Any]) -> None:
+    default = schema.get("default")
+    schema.clear()
+    schema.update(new)
+    if default is not None:
+        schema["default"] = default
+
+
+def _planner_param_owners() -> dict[str, list[str]]:
+    """Bare planner-parameter name -> the groups (``apf``, ``espp``, ``mpc``) that have it."""
+    from dataclasses import fields
+
+    from espp_traffic.planning import PlannerConfig
+
+    config = PlannerConfig()
+    owners: dict[str, list[str]] = {}
+    for group in ("apf", "espp", "mpc"):
+        for f in fields(getattr(config, group)):
+            owners.setdefault(f.name, []).append(group)
+    return owners
+
+
+def _entry_values(entry: Entry) -> list[Scalar]:
+    """The values an entry can take that decide its range: every listed value, or the
+    bounds of a continuous distribution."""
+    if isinstance(entry, Uniform | Normal):
+        bounds = [entry.low, entry.high] if isinstance(entry, Uniform) else [entry.mean]
+        if isinstance(entry, Normal):
+            bounds += [b for b in (entry.low, entry.high) if b is not None]
+        return list(bounds)
+    if isinstance(entry, Choice):
+        return list(entry.values)
+    return list(entry) if isinstance(entry, list) else [entry]
+
+
+def _check_planner_param(name: str, entry: Entry, where: str) -> None:
+    """An unknown or ambiguous name, or a value the planner configuration refuses, is a
+    ``ValueError`` naming ``planner_params.NAME`` and what is allowed."""
+    from espp_traffic.planning import PlannerConfig
+
+    allowed = PlannerConfig.allowed_names()
+    if name not in allowed:
+        groups = _planner_param_owners().get(name, [])
+        if len(groups) > 1:
+            qualified = " or ".join(f"{g}.{name}" for g in groups)
+            raise ValueError(
+                f"{where}: ambiguous, {name} is a parameter of {' and '.join(groups)}; "
+                f"write {qualified}"
+            )
+        qualified_names = [n for n in allowed if "." in n or n in ("mu", "reaction_time_s")]
+        raise ValueError(
+            f"{where}: unknown planner parameter (allowed: {', '.join(qualified_names)}, "
+            "or the bare name of a field that only one group has)"
+        )
+    config = PlannerConfig()
+    for value in _entry_values(entry):
+        try:
+            config.with_overrides({name: value})  # type: ignore[dict-item]
+        except (ValueError, TypeError) as exc:
+            message = str(exc)
+            head, sep, rest = message.partition(": ")
+            raise ValueError(f"{where}: {rest if sep and ' ' not in head else message}") from None
 
 
 def _registered_planners() -> list[str] | None:
@@ -456,3 +540,285 @@ def swept_planner_parameters(spec: BatchSpec) -> list[str]:
         for name in sorted(spec.planner_params)
         if _takes_several_values(spec.planner_params[name])
     ]
+
+
+# --------------------------------------------------------------------------- messages
+
+_PATH = re.compile(
+    r"^([A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z0-9_.-]*[A-Za-z0-9_]|\[\d+\])*): (.*)$", re.S
+)
+_PATH_PART = re.compile(r"\[(\d+)\]|\.?([A-Za-z0-9_-]+)")
+
+
+@dataclass(frozen=True, slots=True)
+class SpecIssue:
+    """One problem of a spec: where (``loc``, e.g. ``("scenario", "gap_m")``) and what."""
+
+    loc: tuple[str | int, ...]
+    message: str
+    kind: str = "value_error"
+
+    @property
+    def path(self) -> str:
+        """``loc`` as text: ``scenario.gap_m``, ``planners[1]``."""
+        text = ""
+        for part in self.loc:
+            text += f"[{part}]" if isinstance(part, int) else (f".{part}" if text else part)
+        return text or "spec"
+
+    def __str__(self) -> str:
+        return f"{self.path}: {self.message}"
+
+
+def _split_path(path: str) -> tuple[str | int, ...]:
+    section, dot, key = path.partition(".")
+    if dot and section in ("scenario", "planner_params") and "[" not in key:
+        return (section, key)  # a planner parameter's name has a dot of its own
+    parts: list[str | int] = []
+    for index, name in _PATH_PART.findall(path):
+        parts.append(int(index) if index else name)
+    return tuple(parts)
+
+
+def _allowed_fields(loc: tuple[str | int, ...], model: type[BaseModel]) -> list[str] | None:
+    """The field names of the model at ``loc`` (its parent of an unknown key)."""
+    for part in loc[:-1]:
+        info = model.model_fields.get(str(part))
+        nested = getattr(info, "annotation", None) if info is not None else None
+        if not (isinstance(nested, type) and issubclass(nested, BaseModel)):
+            return None
+        model = nested
+    return list(model.model_fields)
+
+
+def _readable(message: str) -> str:
+    """``...; allowed: a, b`` as ``... (allowed: a, b)``."""
+    head, sep, allowed = message.rpartition("; allowed: ")
+    if not sep or "(" in allowed:
+        return message
+    return f"{head} (allowed: {allowed})"
+
+
+def spec_issues(exc: ValidationError, model: type[BaseModel] | None = None) -> list[SpecIssue]:
+    """The problems of a ``ValidationError`` as ``field: message`` items.
+
+    pydantic's own text (``Value error, ...``, input echoes, links) is left out:
+    a message that names its own place (``scenario.gap_m: ...``, raised by the
+    spec's validators) takes that place; an unknown field lists the allowed
+    ones. ``model`` (default: the one that raised) tells the allowed fields.
+    """
+    out: list[SpecIssue] = []
+    for err in exc.errors(include_url=False, include_context=False, include_input=False):
+        loc: tuple[str | int, ...] = tuple(err["loc"])
+        message = str(err["msg"])
+        kind = str(err["type"])
+        if kind == "value_error":
+            message = message.removeprefix("Value error, ")
+            found = _PATH.match(message)
+            if found:
+                named = _split_path(found.group(1))
+                if not loc or (named and named[0] == loc[0]):
+                    loc, message = named, found.group(2)
+        elif kind == "extra_forbidden":
+            fields = _allowed_fields(loc, model or BatchSpec) if loc else None
+            message = "unknown field"
+            if fields:
+                message += f"; allowed: {', '.join(fields)}"
+        out.append(SpecIssue(loc, _readable(message), kind))
+    return out
+
+
+def format_issues(exc: ValidationError, model: type[BaseModel] | None = None) -> str:
+    """One ``field: message (allowed ...)`` line per problem."""
+    return "\n".join(str(issue) for issue in spec_issues(exc, model))
+
+
+# --------------------------------------------------------------------------- JSON Schema
+
+#: unit of a name's suffix (``docs/results-schema.md``)
+_UNITS = (
+    ("_mps2", "m/s^2"),
+    ("_mps", "m/s"),
+    ("_radps", "rad/s"),
+    ("_rad", "rad"),
+    ("_vph", "vehicles per hour per lane"),
+    ("_1pm", "1/m"),
+    ("_ms", "ms"),
+    ("_m", "m"),
+    ("_s", "s"),
+)
+
+JSON_SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
+
+
+def unit_of(name: str) -> str | None:
+    """The unit a parameter's name carries (``gap_m`` -> ``m``), or None."""
+    for suffix, unit in _UNITS:
+        if name.endswith(suffix):
+            return unit
+    return None
+
+
+def _number_schema(domain: FieldDomain) -> dict[str, Any]:
+    value: dict[str, Any] = {"type": "number"}
+    if math.isfinite(domain.low):
+        value["exclusiveMinimum" if domain.low_open else "minimum"] = domain.low
+    if math.isfinite(domain.high):
+        value["exclusiveMaximum" if domain.high_open else "maximum"] = domain.high
+    return value
+
+
+def _value_schema(domain: FieldDomain) -> dict[str, Any]:
+    if domain.kind == "number":
+        value = _number_schema(domain)
+    elif domain.kind == "category":
+        value = {"type": "string", "enum": list(domain.choices)}
+    else:
+        value = {"type": "string", "minLength": 1}
+    return {"anyOf": [value, {"type": "null"}]} if domain.nullable else value
+
+
+def _entry_schema(domain: FieldDomain, description: str) -> dict[str, Any]:
+    """The forms an entry takes: a value, a list of values, or a distribution."""
+    value = _value_schema(domain)
+    forms: list[dict[str, Any]] = [
+        {**value, "title": "fixed value"},
+        {"type": "array", "items": value, "minItems": 1, "title": "list of values"},
+        {
+            "type": "object",
+            "title": "choice",
+            "properties": {
+                "dist": {"const": "choice"},
+                "values": {"type": "array", "items": value, "minItems": 1},
+            },
+            "required": ["dist", "values"],
+            "additionalProperties": False,
+        },
+    ]
+    if domain.kind == "number":
+        bound = _number_schema(domain)
+        forms.append(
+            {
+                "type": "object",
+                "title": "uniform",
+                "description": "continuous uniform on [low, high] (random and lhs sampling)",
+                "properties": {"dist": {"const": "uniform"}, "low": bound, "high": bound},
+                "required": ["dist", "low", "high"],
+                "additionalProperties": False,
+            }
+        )
+        forms.append(
+            {
+                "type": "object",
+                "title": "normal",
+                "description": "normal N(mean, sd^2) truncated to [low, high] (default: the "
+                "allowed range; random and lhs sampling)",
+                "properties": {
+                    "dist": {"const": "normal"},
+                    "mean": bound,
+                    "sd": {"type": "number", "exclusiveMinimum": 0},
+                    "low": bound,
+                    "high": bound,
+                },
+                "required": ["dist", "mean", "sd"],
+                "additionalProperties": False,
+            }
+        )
+    return {"description": description, "anyOf": forms}
+
+
+def _describe(name: str, text: str | None, default: object, domain: FieldDomain | None) -> str:
+    unit = unit_of(name)
+    parts = [text or name.replace("_", " ")]
+    if unit:
+        parts.append(f"unit: {unit}")
+    if domain is not None:
+        parts.append(f"allowed: {domain.describe()}")
+    parts.append(f"default: {json.dumps(default)}")
+    return "; ".join(parts)
+
+
+def scenario_json_schema() -> dict[str, Any]:
+    """``scenario``: every ``ScenarioParams`` field with its unit, bounds and forms."""
+    from espp_traffic.sim.cutins import cutin_names
+    from espp_traffic.sim.network import NETWORK_NAMES
+
+    enums = {"network": tuple(NETWORK_NAMES), "cutin": tuple(cutin_names())}
+    properties: dict[str, Any] = {}
+    for name, domain in SCENARIO_DOMAINS.items():
+        if name in enums:
+            domain = FieldDomain(name, "category", choices=enums[name])
+        info = ScenarioParams.model_fields[name]
+        schema = _entry_schema(domain, _describe(name, info.description, info.default, domain))
+        schema["default"] = info.default
+        unit = unit_of(name)
+        if unit:
+            schema["x-unit"] = unit
+        properties[name] = schema
+    return {
+        "type": "object",
+        "description": "ScenarioParams fields to set: a value, a list of values (the grid's "
+        "axes) or a distribution; the others keep their defaults (the paper's scene)",
+        "properties": properties,
+        "additionalProperties": False,
+    }
+
+
+def planner_params_json_schema() -> dict[str, Any]:
+    """``planner_params``: every name the planner configuration accepts."""
+    from dataclasses import fields
+
+    from espp_traffic.planning import PlannerConfig
+
+    config = PlannerConfig()
+    owners = _planner_param_owners()
+    defaults: dict[str, object] = {"mu": config.mu, "reaction_time_s": config.reaction_time_s}
+    for group in ("apf", "espp", "mpc"):
+        for f in fields(getattr(config, group)):
+            value = getattr(getattr(config, group), f.name)
+            defaults[f"{group}.{f.name}"] = value
+            if len(owners[f.name]) == 1:
+                defaults[f.name] = value
+    properties: dict[str, Any] = {}
+    for name in PlannerConfig.allowed_names():
+        default = defaults.get(name)
+        numeric: dict[str, Any] = {"type": "number"}
+        if isinstance(default, bool):  # a switch: 0 or 1 (a spec's values are numbers)
+            numeric = {"type": "integer", "minimum": 0, "maximum": 1}
+            default = int(default)
+        elif isinstance(default, int):
+            numeric = {"type": "integer"}
+        domain = FieldDomain(name, "number")
+        schema = _entry_schema(domain, _describe(name, None, default, None))
+        schema["anyOf"][0] = {**numeric, "title": "fixed value"}
+        schema["anyOf"][1]["items"] = numeric
+        schema["anyOf"][2]["properties"]["values"]["items"] = numeric
+        if default is not None:  # None: off unless set (a spec cannot set None)
+            schema["default"] = default
+        unit = unit_of(name)
+        if unit:
+            schema["x-unit"] = unit
+        properties[name] = schema
+    return {
+        "type": "object",
+        "description": "planner parameters by name (group.field, or a field name of one group "
+        "only); the values are checked by the planner configuration at load",
+        "properties": properties,
+        "additionalProperties": False,
+    }
+
+
+def _planners_schema(schema: dict[str, Any]) -> None:
+    names = _registered_planners()
+    if names:
+        schema["items"] = {"type": "string", "enum": names}
+        schema["uniqueItems"] = True
+
+
+def batch_spec_json_schema() -> dict[str, Any]:
+    """The JSON Schema of a batch spec file (what ``espp-traffic schema`` prints)."""
+    schema = BatchSpec.model_json_schema()
+    return {
+        "$schema": JSON_SCHEMA_DIALECT,
+        **schema,
+    }

@@ -22,12 +22,14 @@ from espp_traffic.cli import (
     replay,
     run,
     scene,
+    schema,
     serve,
     vehicle_report,
 )
+from espp_traffic.cli._common import EXIT_USAGE
 
 #: The sub-commands in the order ``--help`` lists them.
-COMMANDS = (vehicle_report, scene, paper_table, run, batch, replay, serve, dashboard)
+COMMANDS = (vehicle_report, scene, paper_table, run, batch, replay, schema, serve, dashboard)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -47,5 +49,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.handler(args) or 0)
     except ValueError as exc:  # bad input: say what and where, no traceback
-        print(f"espp-traffic {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        for line in _problems(exc):
+            print(f"espp-traffic {args.command}: error: {line}", file=sys.stderr)
+        return EXIT_USAGE
+
+
+def _problems(exc: ValueError) -> list[str]:
+    """``field: message (allowed ...)`` lines: one per problem of a validation error."""
+    from pydantic import ValidationError
+
+    if isinstance(exc, ValidationError):
+        from espp_traffic.batch.spec import BatchSpec, spec_issues
+
+        model = BatchSpec if exc.title == "BatchSpec" else None
+        return [str(issue) for issue in spec_issues(exc, model)]
+    return [str(exc)]

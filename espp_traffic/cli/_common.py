@@ -13,6 +13,11 @@ from espp_traffic.planning import planner_names
 from espp_traffic.schema import Backend
 from espp_traffic.vehicle.params import VEHICLE_CLASSES
 
+#: Exit codes (README, "Exit codes"): all is well; some runs of a batch ended in an error
+#: row (or a replay differs, or a single run failed); bad arguments or an invalid spec;
+#: every run of a batch ended in an error row; interrupted (Ctrl-C, resumable).
+EXIT_OK, EXIT_RUNS_FAILED, EXIT_USAGE, EXIT_ALL_RUNS_FAILED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+
 
 def vehicle_choices() -> list[str]:
     return list(VEHICLE_CLASSES)

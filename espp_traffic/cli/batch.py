@@ -1,9 +1,14 @@
 """``espp-traffic batch SPEC --out DIR [--workers N] [--scheduler ADDR] [--dashboard] [--quiet]``.
 
 Runs a spec file or preset into ``DIR`` (resuming what is there), shows
-progress on stderr (one line rewritten in place on a terminal, a plain line
-every ~10 % otherwise), writes ``summary.csv`` and ``comparison.csv``, prints
-the per-planner summary and, with ``--dashboard``, writes ``DIR/dashboard.html``.
+progress on stderr (a tqdm bar on a terminal; otherwise a plain line every
+``LINE_EVERY_S`` seconds with a smoothed ETA), writes ``summary.csv`` and
+``comparison.csv``, prints the per-planner summary and, with ``--dashboard``,
+writes ``DIR/dashboard.html``.
+
+Exit code: 0 when every run of the folder has a row with ``status = ok``; 1 when
+some rows have ``status = error``; 3 when all have; 2 for an invalid spec or
+arguments; 130 when interrupted (rerun the command to resume).
 """
 
 from __future__ import annotations
@@ -11,9 +16,17 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
+
+from espp_traffic.cli._common import (
+    EXIT_ALL_RUNS_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_RUNS_FAILED,
+)
 
 if TYPE_CHECKING:
     from espp_traffic.batch.executor import Progress
@@ -39,41 +52,123 @@ def _duration(seconds: float | None) -> str:
     return f"{h}h{m:02d}m" if h else f"{m}m{s:02d}s"
 
 
-class TerminalProgress:
-    """Progress on a stream: rewritten in place on a TTY, every ~10 % otherwise."""
+#: seconds between two progress lines when stderr is not a terminal
+LINE_EVERY_S = 15.0
+#: time constant of the smoothed run rate behind the ETA (seconds)
+RATE_TAU_S = 120.0
 
-    def __init__(self, stream: IO[str] | None = None) -> None:
+
+class SmoothedRate:
+    """Runs per second, weighted exponentially over the last ``tau_s`` seconds.
+
+    Each finished run adds ``1 / tau`` and the estimate decays by ``exp(-dt / tau)``;
+    dividing by ``1 - exp(-T / tau)`` (``T`` since the start) corrects the start-up
+    bias, so early on it is the plain mean rate and later it follows the recent one.
+    """
+
+    def __init__(self, tau_s: float = RATE_TAU_S) -> None:
+        self.tau_s = tau_s
+        self._start: float | None = None
+        self._last = 0.0
+        self._raw = 0.0
+
+    def update(self, now: float, runs: int) -> None:
+        if self._start is None:
+            self._start = self._last = now
+        decay = math.exp(-(now - self._last) / self.tau_s)
+        self._raw = self._raw * decay + runs / self.tau_s
+        self._last = now
+
+    def per_s(self, now: float) -> float | None:
+        if self._start is None or now <= self._start:
+            return None
+        weight = 1.0 - math.exp(-(now - self._start) / self.tau_s)
+        return self._raw * math.exp(-(now - self._last) / self.tau_s) / weight
+
+
+class TerminalProgress:
+    """Progress on a stream: a tqdm bar on a terminal, else a line every ``every_s``.
+
+    The lines carry the runs done, the errors, the smoothed rate and the ETA
+    from it (``SmoothedRate``); the last line comes when the batch is done.
+    """
+
+    def __init__(
+        self,
+        stream: IO[str] | None = None,
+        *,
+        every_s: float = LINE_EVERY_S,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self.stream = stream if stream is not None else sys.stderr
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
-        self._decile = -1
-        self._width = 0
+        self.every_s = every_s
+        self.clock = clock
+        self._rate = SmoothedRate()
+        self._start: float | None = None
+        self._last_line: float | None = None
+        self._seen: int | None = None
+        self._bar: Any = None
 
-    @staticmethod
-    def line(p: Progress) -> str:
+    def line(self, p: Progress, now: float) -> str:
+        rate = self._rate.per_s(now)
+        left = p.total - p.done
+        eta = left / rate if rate else (0.0 if left == 0 else None)
+        per_min = f"{60.0 * rate:.1f}" if rate is not None else "--"
         return (
-            f"{p.done}/{p.total} runs, {p.failed} failed, "
-            f"{p.rate_per_min:.1f} runs/min, {_duration(p.eta_s)} left"
+            f"{p.done}/{p.total} runs, {p.failed} failed, {per_min} runs/min, {_duration(eta)} left"
         )
 
+    def _tty(self, p: Progress) -> None:
+        if self._bar is None:
+            from tqdm import tqdm
+
+            self._bar = tqdm(
+                total=p.total,
+                initial=p.skipped,
+                unit="run",
+                file=self.stream,
+                dynamic_ncols=True,
+                smoothing=0.05,
+            )
+        self._bar.update(p.done - self._bar.n)
+        self._bar.set_postfix_str(f"{p.failed} failed", refresh=True)
+
     def __call__(self, p: Progress) -> None:
-        text = self.line(p)
         if self.tty:
-            pad = max(0, self._width - len(text))
-            self.stream.write("\r" + text + " " * pad)
-            self._width = len(text)
-            self.stream.flush()
+            self._tty(p)
             return
-        decile = (10 * p.done) // max(p.total, 1)
-        if decile > self._decile:
-            self._decile = decile
-            self.stream.write(text + "\n")
+        now = self.clock()
+        if self._start is None:
+            self._start = self._last_line = now
+            self._seen = p.done
+        self._rate.update(now, p.done - (self._seen or 0))
+        self._seen = p.done
+        assert self._last_line is not None
+        if now - self._last_line >= self.every_s or p.done >= p.total:
+            self._last_line = now
+            self.stream.write(self.line(p, now) + "\n")
             self.stream.flush()
 
     def finish(self) -> None:
-        if self.tty and self._width:
-            self.stream.write("\n")
-            self.stream.flush()
-            self._width = 0
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+
+
+def failed_runs(out_dir: Path) -> tuple[int, int]:
+    """``(rows, rows with status = error)`` of ``out_dir/runs.csv``, every session."""
+    from espp_traffic.batch.sink import read_runs
+
+    runs = read_runs(out_dir)
+    return len(runs), int((runs["status"] != "ok").sum())
+
+
+def exit_code(rows: int, failed: int) -> int:
+    """0: no error rows; 1: some; 3: every row is an error."""
+    if failed == 0:
+        return EXIT_OK
+    return EXIT_ALL_RUNS_FAILED if failed == rows else EXIT_RUNS_FAILED
 
 
 def summary_table(out_dir: Path) -> str:
@@ -142,7 +237,7 @@ def main(args: argparse.Namespace) -> int:
         if reporter is not None:
             reporter.finish()
     if not (out / "runs.csv").is_file():
-        return 130 if interrupted else 0
+        return EXIT_INTERRUPTED if interrupted else EXIT_OK
     write_statistics(out)
     if interrupted:
         print(f"interrupted; rerun the same command to resume into {out}", file=sys.stderr)
@@ -156,4 +251,13 @@ def main(args: argparse.Namespace) -> int:
         target = out / "dashboard.html"
         build(out, target)
         print(f"wrote {target}")
-    return 130 if interrupted else 0
+    if interrupted:
+        return EXIT_INTERRUPTED
+    rows, failed = failed_runs(out)
+    if failed:
+        print(
+            f"{failed} of {rows} runs ended in an error (status = error; the error column "
+            f"of {out / 'runs.csv'} says why)",
+            file=sys.stderr,
+        )
+    return exit_code(rows, failed)

@@ -29,7 +29,7 @@ def _spec(**extra: Any) -> dict:
     [
         _spec(),
         _spec(scenario={"ego_speed_mps": [20.0, 25.0, 30.0], "mu": [0.5, 0.75]}),
-        _spec(scenario={"mu": 0.6}, planner_params={"k_gain": [1.0, 2.0]}),
+        _spec(scenario={"mu": 0.6}, planner_params={"apf.a_obs": [1.0, 2.0]}),
         _spec(sampling={"method": "random", "n": 7}, scenario={"mu": [0.5, 0.9]}),
         _spec(
             sampling={"method": "lhs", "n": 5},

@@ -92,6 +92,10 @@ def raising_run(spec: RunSpec, *, trace: bool = False) -> FakeOutput:
     return fake_run(spec, trace=trace)
 
 
+def failing_run(spec: RunSpec, *, trace: bool = False) -> FakeOutput:
+    raise RuntimeError("every run fails")
+
+
 def comparable_rows(out_dir) -> dict[str, dict[str, str]]:
     """``runs.csv`` keyed by run id, without the wall-clock columns."""
     from espp_traffic.batch.sink import read_rows, wall_clock_columns

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import io
+import itertools
 import json
 import sys
 
@@ -114,33 +115,121 @@ def test_bad_input_exits_2_naming_the_field(tmp_path, spec_file, capsys, monkeyp
     assert not out.exists()
 
 
-def _progress(done, total=20):
-    return Progress(done=done, failed=1, total=total, skipped=0, rate_per_min=12.0, eta_s=90.0)
+def _progress(done, total=20, skipped=0):
+    return Progress(
+        done=done, failed=1, total=total, skipped=skipped, rate_per_min=12.0, eta_s=90.0
+    )
 
 
-def test_progress_plain_lines_every_tenth():
-    stream = io.StringIO()
-    reporter = TerminalProgress(stream)
-    for k in range(1, 21):
-        reporter(_progress(k))
+class FakeClock:
+    def __init__(self) -> None:
+        self.now = 1000.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def test_progress_plain_lines_are_timed_and_the_eta_follows_the_recent_rate():
+    """Off a terminal: a line every 15 s (none earlier), and an ETA from the smoothed rate:
+    ten quick runs (1 s each) at first do not make the ETA of the slow ones (30 s each)
+    optimistic for long, and the lines do not wait for tenths of the batch."""
+    stream, clock = io.StringIO(), FakeClock()
+    reporter = TerminalProgress(stream, every_s=15.0, clock=clock)
+    total = 60
+    times = []
+    for k in range(1, total + 1):
+        clock.now += 1.0 if k <= 10 else 30.0
+        times.append(clock.now)
+        before = stream.getvalue().count("\n")
+        reporter(_progress(k, total))
+        if stream.getvalue().count("\n") > before:
+            times[-1] = -clock.now  # a line was written at this time
     reporter.finish()
     lines = stream.getvalue().splitlines()
-    assert [int(x.split("/")[0]) for x in lines] == [1, *range(2, 21, 2)]
-    assert lines[-1] == "20/20 runs, 1 failed, 12.0 runs/min, 1m30s left"
+    line_times = [-t for t in times if t < 0]
+    assert len(lines) == len(line_times) >= 40  # every slow run is more than 15 s apart
+    assert line_times[0] - 1000.0 >= 15.0  # no line (and no wild ETA) in the first 15 s
+    assert all(b - a >= 15.0 for a, b in itertools.pairwise(line_times))
+    assert lines[-1].startswith("60/60 runs, 1 failed") and lines[-1].endswith("0m00s left")
+    # halfway through the slow part the ETA is close to 30 s per remaining run
+    mid = next(x for x in lines if x.startswith("35/60"))
+    left = mid.split(", ")[-1].removesuffix(" left")
+    minutes, seconds = left.split("m")
+    eta_s = 60 * int(minutes) + int(seconds.removesuffix("s"))
+    assert 0.8 * 25 * 30 <= eta_s <= 1.25 * 25 * 30, mid
+    rate = float(mid.split(", ")[2].split()[0])
+    assert 1.6 <= rate <= 2.6, mid  # runs/min: 2 at 30 s a run
 
 
-def test_progress_rewrites_one_line_on_a_tty():
+def test_progress_on_a_tty_is_a_tqdm_bar():
     class Tty(io.StringIO):
         def isatty(self):
             return True
 
     stream = Tty()
     reporter = TerminalProgress(stream)
-    for k in (1, 2, 10):
-        reporter(_progress(k, total=10))
-    assert "\n" not in stream.getvalue() and stream.getvalue().count("\r") == 3
+    for k in (4, 5, 10):
+        reporter(_progress(k, total=10, skipped=3))
     reporter.finish()
-    assert stream.getvalue().endswith("10/10 runs, 1 failed, 12.0 runs/min, 1m30s left\n")
+    text = stream.getvalue()
+    assert "\r" in text and "10/10" in text and "1 failed" in text and "run/s" in text
+    assert "100%" in text
+
+
+@pytest.mark.parametrize(
+    ("run_fn", "code", "needle"),
+    [("batch_fakes:raising_run", 1, "1 of 8 runs"), ("batch_fakes:failing_run", 3, "8 of 8 runs")],
+)
+def test_a_batch_with_failed_runs_exits_non_zero(
+    tmp_path, spec_file, monkeypatch, capsys, run_fn, code, needle
+):
+    monkeypatch.setattr(executor, "DEFAULT_RUN_FN", run_fn)
+    out = tmp_path / "out"
+    assert main(["batch", str(spec_file), "--out", str(out), "--quiet"]) == code
+    err = capsys.readouterr().err
+    assert needle in err and "ended in an error" in err
+    # resumed, nothing left to run: the folder still has its error rows, the same code
+    assert main(["batch", str(spec_file), "--out", str(out), "--quiet"]) == code
+
+
+@pytest.mark.parametrize(
+    ("params", "needle"),
+    [
+        ({"psi_max_rad": [0.3]}, "planner_params.psi_max_rad: ambiguous, psi_max_rad is a "
+         "parameter of apf and mpc; write apf.psi_max_rad or mpc.psi_max_rad"),
+        ({"no_such_gain": 1.0}, "planner_params.no_such_gain: unknown planner parameter "
+         "(allowed: apf.a_lane, "),
+        ({"apf.w1": [0.7, 0.3]}, "planner_params.apf.w1: must lie in [0.5, 1.0], got 0.3"),
+        ({"espp.n_b2i": 2.5}, "planner_params.espp.n_b2i: must be an integer, got 2.5"),
+    ],
+)  # fmt: skip
+def test_bad_planner_params_exit_2_at_load(tmp_path, fake_default, capsys, params, needle):
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(SPEC | {"planner_params": params}))
+    out = tmp_path / "o"
+    assert main(["batch", str(bad), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert needle in err, err
+    assert "errors.pydantic.dev" not in err and "Value error" not in err
+    assert not out.exists()
+
+
+def test_validation_messages_are_one_line_per_field(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(
+        "name: bad\nplanners: [espp_apf, esp_apf]\nscenario: {ego_speed_mps: [20, 99]}\n"
+        "sampling: {method: lhs, n: 3}\nouts: x\n"
+    )
+    assert main(["batch", str(bad), "--out", str(tmp_path / "o")]) == 2
+    lines = capsys.readouterr().err.splitlines()
+    assert lines == [
+        "espp-traffic batch: error: planners[1]: unknown planner 'esp_apf' "
+        "(allowed: apf_fb, apf_no_lr, cpf_cs, espp_apf)",
+        "espp-traffic batch: error: scenario.ego_speed_mps: 99 is outside the allowed "
+        "range [1, 45]",
+        "espp-traffic batch: error: outs: unknown field (allowed: name, planners, seed, "
+        "sampling, scenario, planner_params, traces, time_limit_s)",
+    ]
 
 
 def test_a_sweep_over_the_sumo_step_summarises(tmp_path, fake_default, capsys):

@@ -136,7 +136,7 @@ def test_yaml_and_json_files_give_the_same_spec_and_hash(tmp_path):
         "seed": 7,
         "sampling": {"method": "lhs", "n": 5},
         "scenario": {"mu": {"dist": "uniform", "low": 0.45, "high": 0.8}, "vehicle": "suv"},
-        "planner_params": {"gain": [1, 2]},
+        "planner_params": {"apf.a_obs": [1, 2]},
     }
     (tmp_path / "s.json").write_text(json.dumps(data))
     (tmp_path / "s.yaml").write_text(yaml.safe_dump(data))
