@@ -8,7 +8,7 @@ event loop saves a thread hop per dependency on every call.
 from __future__ import annotations
 
 import hmac
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from fastapi import Depends, HTTPException, Path, Query, Request, status
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
@@ -18,6 +18,11 @@ from api.jobs import JobRunner
 from api.results import RUN_ID_PATTERN
 from api.store import JOB_ID_PATTERN, JobRecord, JobStore
 
+#: the responses every route of the router can give with ``require_token``
+AUTH_RESPONSES: dict[int | str, dict[str, Any]] = {
+    401: {"description": "a token is configured and the request has no bearer token"},
+    403: {"description": "a token is configured and the bearer token is another"},
+}
 _bearer = HTTPBearer(auto_error=False, description="the service's ESPP_API_TOKEN")
 
 

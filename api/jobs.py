@@ -10,13 +10,14 @@ Lifecycle of a job
 ------------------
 ``queued -> running -> succeeded | failed | cancelled``. A job is
 
-* ``succeeded`` when every run of its spec has a row in ``runs.csv`` (runs
-  whose row has ``status = error`` count in ``progress.failed``; they do not
-  fail the job);
+* ``succeeded`` when every run of its spec has a row in ``runs.csv`` and at
+  least one has ``status = ok`` (the rows with ``status = error`` are counted
+  in ``progress.failed``);
 * ``cancelled`` when a cancel was asked for: nothing more is submitted, the
   runs in flight finish and are kept;
-* ``failed`` when the batch layer raised, or the job passed the per-job time
-  limit (``job_time_limit_s``, wall-clock seconds summed over every attempt).
+* ``failed`` when every run ended in an error row, the batch layer raised, or
+  the job passed the per-job time limit (``job_time_limit_s``, wall-clock
+  seconds summed over every attempt).
 
 CPU priority
 ------------
@@ -270,6 +271,8 @@ class JobRunner:
         total = job.runs_total
         if error is None and done < total and timed_out:
             error = f"the job passed its time limit of {limit_s:g} s (job_time_limit_s)"
+        if error is None and done >= total and done and failed == done:
+            error = f"every run ended in an error ({failed} rows with status = error)"
         if error is not None:
             status = "failed"
         elif done >= total:

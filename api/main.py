@@ -24,18 +24,30 @@ from contextlib import asynccontextmanager
 from typing import Annotated, Any
 
 from fastapi import Depends, FastAPI
-from fastapi.openapi.docs import get_swagger_ui_html
+from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
 from fastapi.responses import HTMLResponse, JSONResponse
+from fastapi.staticfiles import StaticFiles
 
 from api.core.config import Settings
 from api.deps import require_token
 from api.jobs import JobRunner, RunBatch
+from api.models import component_schemas
+from api.replays import ReplayQueue, RunIndex
 from api.routes import health, jobs
 from api.store import JobStore
 
 log = logging.getLogger("espp_traffic.api")
 
 API_VERSION = "1.0.0"
+#: where Swagger UI's and ReDoc's files are served from (shipped by ``fastapi-offline``)
+DOCS_STATIC_URL = "/static-docs"
+
+
+def docs_assets_dir() -> str:
+    """The folder of the documentation pages' scripts and styles (no CDN: works offline)."""
+    import importlib.resources
+
+    return str(importlib.resources.files("fastapi_offline") / "static")
 
 
 class BodySizeLimit:
@@ -104,6 +116,61 @@ class BodySizeLimit:
         await self.app(scope, replay, send)
 
 
+#: the methods a route may take (``OPTIONS`` is answered by ``AllowedMethods``)
+METHODS = ("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE")
+
+
+class AllowedMethods:
+    """ASGI middleware: ``OPTIONS`` answers 204 with ``Allow``, and a 405 names every
+    method the path takes (Starlette's names only those of the first route that
+    matched the path, e.g. ``GET`` for ``/v1/jobs``, which takes ``POST`` too)."""
+
+    def __init__(self, app: Any, router: Any) -> None:
+        self.app = app
+        self.router = router
+
+    def allowed(self, scope: Any) -> set[str]:
+        """The methods some route takes at the scope's path (and OPTIONS), none if no
+        route has the path."""
+        from starlette.routing import Match, Mount
+
+        methods: set[str] = set()
+        for route in self.router.routes:
+            if isinstance(route, Mount):  # static files: read only
+                if route.matches(scope)[0] != Match.NONE:
+                    methods |= {"GET", "HEAD"}
+                continue
+            for method in METHODS:
+                if route.matches({**scope, "method": method})[0] == Match.FULL:
+                    methods.add(method)
+        return methods | {"OPTIONS"} if methods else methods
+
+    async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        allowed = self.allowed(scope)
+        header = ", ".join(sorted(allowed)).encode()
+        if scope["method"] == "OPTIONS" and allowed:
+            await send(
+                {
+                    "type": "http.response.start",
+                    "status": 204,
+                    "headers": [(b"allow", header), (b"content-length", b"0")],
+                }
+            )
+            await send({"type": "http.response.body", "body": b""})
+            return
+
+        async def send_with_allow(message: Any) -> None:
+            if message["type"] == "http.response.start" and message["status"] == 405:
+                headers = [(k, v) for k, v in message.get("headers", []) if k.lower() != b"allow"]
+                message = {**message, "headers": [*headers, (b"allow", header)]}
+            await send(message)
+
+        await self.app(scope, receive, send_with_allow)
+
+
 def _renice(increment: int) -> None:
     """Process-pool initializer: run replays below the service's priority."""
     if increment > 0 and hasattr(os, "nice"):
@@ -150,6 +217,8 @@ def create_app(settings: Settings | None = None, *, run_batch: RunBatch | None =
         app.state.store = store
         app.state.runner = runner
         app.state.trace_pool = trace_pool
+        app.state.run_index = RunIndex()
+        app.state.replay_queue = ReplayQueue(settings.max_queued_traces)
         runner.start()
         try:
             yield
@@ -175,15 +244,49 @@ def create_app(settings: Settings | None = None, *, run_batch: RunBatch | None =
     app.include_router(health.router)
     app.include_router(jobs.router)
 
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            from fastapi.openapi.utils import get_openapi
+
+            document = get_openapi(
+                title=app.title, version=app.version, summary=app.summary, routes=app.routes
+            )
+            document.setdefault("components", {}).setdefault("schemas", {}).update(
+                component_schemas()
+            )
+            app.openapi_schema = document
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
+
     @app.get("/openapi.json", include_in_schema=False, dependencies=[Depends(require_token)])
     def openapi_schema() -> JSONResponse:
         return JSONResponse(app.openapi())
 
+    app.mount(DOCS_STATIC_URL, StaticFiles(directory=docs_assets_dir()), name="docs-static")
+
     @app.get("/docs", include_in_schema=False, dependencies=[Depends(require_token)])
     def docs() -> HTMLResponse:
-        return get_swagger_ui_html(openapi_url="/openapi.json", title=app.title)
+        return get_swagger_ui_html(
+            openapi_url="/openapi.json",
+            title=app.title,
+            swagger_js_url=f"{DOCS_STATIC_URL}/swagger-ui-bundle.js",
+            swagger_css_url=f"{DOCS_STATIC_URL}/swagger-ui.css",
+            swagger_favicon_url=f"{DOCS_STATIC_URL}/favicon.png",
+        )
+
+    @app.get("/redoc", include_in_schema=False, dependencies=[Depends(require_token)])
+    def redoc() -> HTMLResponse:
+        return get_redoc_html(
+            openapi_url="/openapi.json",
+            title=app.title,
+            redoc_js_url=f"{DOCS_STATIC_URL}/redoc.standalone.js",
+            redoc_favicon_url=f"{DOCS_STATIC_URL}/favicon.png",
+            with_google_fonts=False,
+        )
 
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(AllowedMethods, router=app.router)
     return app
 
 

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, RootModel
 
 from api.store import JobRecord, JobStatus
+from espp_traffic.batch.spec import BatchSpec
 
 
 class PresetRef(BaseModel):
@@ -21,17 +22,18 @@ class PresetRef(BaseModel):
     )
 
 
-class JobCreate(BaseModel):
+class JobCreate(RootModel[PresetRef | BatchSpec]):
     """The body of ``POST /v1/jobs``: a batch spec, or ``{"preset": NAME}``.
 
     The spec is the batch layer's ``BatchSpec`` (``espp_traffic.batch.spec``):
     ``name``, ``planners``, ``seed``, ``sampling``, ``scenario``,
-    ``planner_params``, ``traces``, ``time_limit_s``. It is validated by that
-    schema itself; no field names a file.
+    ``planner_params``, ``traces``, ``time_limit_s``; its JSON Schema names every
+    scenario and planner parameter with its unit and range, and the registered
+    planners (``espp-traffic schema`` prints the same for spec files). No field
+    names a file.
     """
 
     model_config = ConfigDict(
-        extra="allow",
         json_schema_extra={
             "examples": [
                 {"preset": "paper"},
@@ -43,6 +45,30 @@ class JobCreate(BaseModel):
             ]
         },
     )
+
+
+def component_schemas(ref_template: str = "#/components/schemas/{model}") -> dict[str, Any]:
+    """``JobCreate`` and the models it refers to, as OpenAPI component schemas (the
+    route reads its body itself, JSON or YAML, so FastAPI does not add them)."""
+    schema = JobCreate.model_json_schema(ref_template=ref_template)
+    defs = schema.pop("$defs", {})
+    return {**defs, "JobCreate": schema}
+
+
+class ValidationIssue(BaseModel):
+    """One problem of a request: where and what."""
+
+    loc: list[str | int] = Field(
+        description="where: 'body' then the field's path, e.g. ['body', 'scenario', 'gap_m']"
+    )
+    msg: str = Field(description="what is wrong, with the allowed values or range")
+    type: str = Field(description="the kind of problem, e.g. value_error, extra_forbidden")
+
+
+class ValidationErrors(BaseModel):
+    """A 422: every problem found."""
+
+    detail: list[ValidationIssue]
 
 
 class Progress(BaseModel):

@@ -16,9 +16,9 @@ of a duplicated run id. The JSON forms of ``summary.csv`` and
 ``comparison.csv`` are the files read by pandas (empty fields ``null``).
 
 Traces are replayed: the run's ``RunSpec`` is rebuilt from the job's spec
-(``espp_traffic.batch.expand``), run again with ``trace=True`` in a worker
-process (the simulation is deterministic given the spec and seed), and the
-trace cached as ``DATA/cache/<id>/traces/<run_id>.csv``.
+(``espp_traffic.batch.expand``, indexed once per spec: ``api.replays``), run
+again with ``trace=True`` in a worker process (the simulation is deterministic
+given the spec and seed), and the trace cached as ``DATA/cache/<id>/traces/<run_id>.csv``.
 """
 
 from __future__ import annotations
@@ -221,17 +221,6 @@ def dashboard_html(settings: Settings, job: JobRecord) -> bytes:
 
 
 # ------------------------------------------------------------------------- traces
-
-
-def find_run(job: JobRecord, run_id: str) -> tuple[int, Any] | None:
-    """``(scenario_index, RunSpec)`` of ``run_id`` in the job's spec, or ``None``."""
-    from espp_traffic.batch import expand
-    from espp_traffic.batch.spec import parse_spec
-
-    for index, rs in expand(parse_spec(job.spec)):
-        if rs.run_id == run_id:
-            return index, rs
-    return None
 
 
 def trace_cache_path(settings: Settings, job_id: str, run_id: str) -> Path:

@@ -52,6 +52,12 @@ class Settings(BaseSettings):
         "threads that start them), so API calls get the CPU first; 0 = none",
     )
     trace_workers: int = Field(1, ge=1, le=64, description="processes replaying traces")
+    max_queued_traces: int = Field(
+        4,
+        ge=1,
+        le=10_000,
+        description="trace replays running or waiting at once; one more gets 429",
+    )
     events_interval_s: float = Field(
         0.25, gt=0.0, le=60.0, description="how often the event stream looks for progress"
     )

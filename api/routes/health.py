@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Depends, Response, status
 
-from api.deps import RunnerDep, StoreDep, require_token
+from api.deps import AUTH_RESPONSES, RunnerDep, StoreDep, require_token
 from api.models import Health, Readiness
 
 router = APIRouter(tags=["health"])
@@ -20,7 +20,7 @@ def healthz() -> Health:
     response_model=Readiness,
     summary="The job store answers and the job runner is alive",
     dependencies=[Depends(require_token)],
-    responses={503: {"model": Readiness, "description": "not ready"}},
+    responses={503: {"model": Readiness, "description": "not ready"}, **AUTH_RESPONSES},
 )
 def readyz(store: StoreDep, runner: RunnerDep, response: Response) -> Readiness:
     ok_store, ok_runner = store.ping(), runner.alive()

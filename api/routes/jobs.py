@@ -5,6 +5,12 @@ Submissions are validated by the batch layer's own schema
 allowed range, and come back as a 422 in FastAPI's usual shape
 (``{"detail": [{"loc": [...], "msg": ..., "type": ...}]}``).
 
+A body is JSON (``application/json``) or YAML (``application/yaml``, also
+``application/x-yaml`` and ``text/yaml``): the same spec file the command line
+reads. A body that does not decode is a 400, another media type a 415. With a
+token configured the token is checked first: a request without it gets 401
+whatever its body.
+
 Idempotency: a submission with an ``Idempotency-Key`` header whose key is
 already stored returns the stored job (200) when the spec is the same (same
 ``spec_hash``: a preset and the same spec written out count as the same), and
@@ -18,7 +24,7 @@ import json
 import time
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Body, Depends, Header, HTTPException, Query, Request, status
+from fastapi import APIRouter, Depends, Header, HTTPException, Query, Request, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.encoders import jsonable_encoder
 from fastapi.responses import JSONResponse, Response, StreamingResponse
@@ -26,6 +32,7 @@ from pydantic import ValidationError
 
 from api import results
 from api.deps import (
+    AUTH_RESPONSES,
     Format,
     JobDep,
     RunId,
@@ -36,13 +43,29 @@ from api.deps import (
     wants_csv,
 )
 from api.jobs import count_runs
-from api.models import JobCreate, JobList, JobPublic, PresetRef
+from api.models import JobList, JobPublic, PresetRef, ValidationErrors
+from api.replays import ReplayQueue, ReplayQueueFull, RunIndex
 from api.store import IdempotencyConflict, JobStatus, QueueFull
 from espp_traffic.batch.sink import COMPARISON_CSV, SUMMARY_CSV
 
-router = APIRouter(prefix="/v1/jobs", tags=["jobs"], dependencies=[Depends(require_token)])
+#: what any POST can meet first (``api.main.BodySizeLimit``)
+BODY_RESPONSES: dict[int | str, dict[str, Any]] = {
+    413: {"description": "the body is larger than max_body_bytes"},
+}
+JSON_TYPES = ("application/json",)
+YAML_TYPES = ("application/yaml", "application/x-yaml", "text/yaml")
+
+
+router = APIRouter(
+    prefix="/v1/jobs",
+    tags=["jobs"],
+    dependencies=[Depends(require_token)],
+    responses=AUTH_RESPONSES,
+)
 
 CSV = "text/csv; charset=utf-8"
+#: seconds a client is asked to wait when the trace replays are at their limit
+TRACE_RETRY_AFTER_S = 5
 _TABLE_RESPONSES: dict[int | str, dict[str, Any]] = {
     200: {
         "description": "JSON rows, or the CSV file itself",
@@ -56,10 +79,55 @@ def _error_422(errors: list[dict[str, Any]]) -> HTTPException:
     return HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, detail=errors)
 
 
-def _resolve_spec(body: dict[str, Any]) -> Any:
+def _issues_422(exc: ValidationError, model: Any = None) -> HTTPException:
+    """A ``ValidationError`` as a 422 whose ``loc``/``msg`` are the command line's
+    ``field: message`` (``espp_traffic.batch.spec.spec_issues``)."""
+    from espp_traffic.batch.spec import spec_issues
+
+    return _error_422(
+        [
+            {"loc": ["body", *issue.loc], "msg": issue.message, "type": issue.kind}
+            for issue in spec_issues(exc, model)
+        ]
+    )
+
+
+def decode_body(raw: bytes, content_type: str) -> Any:
+    """The body as JSON or YAML by its media type (no type: JSON); 400 or 415 otherwise."""
+    import yaml
+
+    media = content_type.split(";", 1)[0].strip().lower() or "application/json"
+    if media not in JSON_TYPES + YAML_TYPES:
+        raise HTTPException(
+            status.HTTP_415_UNSUPPORTED_MEDIA_TYPE,
+            detail=f"the body must be one of {', '.join(JSON_TYPES + YAML_TYPES)}; got {media}",
+        )
+    try:
+        text = raw.decode("utf-8")
+        return json.loads(text) if media in JSON_TYPES else yaml.safe_load(text)
+    except (UnicodeDecodeError, json.JSONDecodeError, yaml.YAMLError) as exc:
+        kind = "JSON" if media in JSON_TYPES else "YAML"
+        detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise HTTPException(
+            status.HTTP_400_BAD_REQUEST, detail=f"the body is not valid {kind}: {detail}"
+        ) from None
+
+
+def _resolve_spec(body: Any) -> Any:
     """The ``BatchSpec`` a body names (a preset) or is; 422 with the spec's own errors."""
     from espp_traffic.batch.spec import load_spec, parse_spec, preset_names
 
+    if not isinstance(body, dict):
+        raise _error_422(
+            [
+                {
+                    "loc": ["body"],
+                    "msg": "Input should be a valid dictionary: a batch spec or "
+                    f"{{'preset': NAME}}, got {type(body).__name__}",
+                    "type": "dict_type",
+                }
+            ]
+        )
     if "preset" in body:
         try:
             ref = PresetRef.model_validate(body)
@@ -86,10 +154,7 @@ def _resolve_spec(body: dict[str, Any]) -> Any:
     try:
         return parse_spec(body, "body")
     except ValidationError as exc:
-        errs = exc.errors(include_url=False, include_context=False, include_input=False)
-        raise _error_422(
-            jsonable_encoder([{**e, "loc": ["body", *e["loc"]]} for e in errs])
-        ) from None
+        raise _issues_422(exc) from None
     except ValueError as exc:
         raise _error_422([{"loc": ["body"], "msg": str(exc), "type": "value_error"}]) from None
 
@@ -101,14 +166,31 @@ def _resolve_spec(body: dict[str, Any]) -> Any:
     summary="Submit a batch spec (or a preset) as a job",
     responses={
         200: {"model": JobPublic, "description": "the job this Idempotency-Key already named"},
+        400: {"description": "the body is not valid JSON or YAML"},
         409: {"description": "the Idempotency-Key names a job with another spec"},
-        413: {"description": "the body is larger than max_body_bytes"},
-        422: {"description": "invalid spec, unknown preset, or more runs than max_runs_per_job"},
-        429: {"description": "max_queued_jobs jobs are already queued"},
+        **BODY_RESPONSES,
+        415: {"description": "the body is neither JSON nor YAML"},
+        422: {
+            "model": ValidationErrors,
+            "description": "invalid spec (each error's loc names the field, its msg what is "
+            "allowed), unknown preset, or more runs than max_runs_per_job",
+        },
+        429: {"description": "max_queued_jobs jobs are already queued (see Retry-After)"},
+    },
+    openapi_extra={
+        "requestBody": {
+            "required": True,
+            "description": "a batch spec (JSON Schema: `espp-traffic schema`) or "
+            '{"preset": NAME}, as JSON or as YAML',
+            "content": {
+                media: {"schema": {"$ref": "#/components/schemas/JobCreate"}}
+                for media in JSON_TYPES + YAML_TYPES
+            },
+        }
     },
 )
-def create_job(
-    body: Annotated[JobCreate, Body()],
+async def create_job(
+    request: Request,
     settings: SettingsDep,
     store: StoreDep,
     runner: RunnerDep,
@@ -120,9 +202,16 @@ def create_job(
         ),
     ] = None,
 ) -> Response:
+    body = decode_body(await request.body(), request.headers.get("content-type", ""))
+    return await run_in_threadpool(_create_job, body, settings, store, runner, idempotency_key)
+
+
+def _create_job(
+    body: Any, settings: Any, store: Any, runner: Any, idempotency_key: str | None
+) -> Response:
     from espp_traffic.batch.spec import canonical_json, spec_hash
 
-    spec = _resolve_spec(body.model_dump())
+    spec = _resolve_spec(body)
     n_runs = count_runs(spec)
     if n_runs > settings.max_runs_per_job:
         raise _error_422(
@@ -263,23 +352,39 @@ def get_comparison(
         200: {"content": {"text/csv": {}}, "description": "the trace"},
         404: {"description": "no such job, or no such run in its spec"},
         409: {"description": "the run ends in an error and has no trace"},
+        429: {
+            "description": "max_queued_traces replays are already running or waiting "
+            "(see Retry-After)"
+        },
     },
 )
 async def get_trace(
     job: JobDep, run_id: RunId, settings: SettingsDep, request: Request
 ) -> Response:
-    found = await run_in_threadpool(results.find_run, job, run_id)
+    index: RunIndex = request.app.state.run_index
+    found = await run_in_threadpool(index.find, job.spec, job.spec_hash, run_id)
     if found is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"job {job.id} has no run {run_id}")
-    _, run_spec = found
+    _, run_spec_json = found
     target = results.trace_cache_path(settings, job.id, run_id)
     if not target.is_file():
         pool = request.app.state.trace_pool()
-        future = pool.submit(
-            results.replay_trace, run_spec.model_dump_json(), settings.run_fn, str(target)
-        )
+
+        async def replay() -> Any:
+            return await asyncio.wrap_future(
+                pool.submit(results.replay_trace, run_spec_json, settings.run_fn, str(target))
+            )
+
+        queue: ReplayQueue = request.app.state.replay_queue
         try:
-            await asyncio.wrap_future(future)
+            await queue.run(str(target), replay)
+        except ReplayQueueFull as exc:
+            raise HTTPException(
+                status.HTTP_429_TOO_MANY_REQUESTS,
+                detail=f"{exc.limit} trace replays are already running or waiting "
+                "(max_queued_traces); retry later",
+                headers={"Retry-After": str(TRACE_RETRY_AFTER_S)},
+            ) from None
         except results.NoTrace as exc:
             raise HTTPException(
                 status.HTTP_409_CONFLICT,
@@ -361,7 +466,11 @@ async def job_events(
     response_model=JobPublic,
     status_code=status.HTTP_202_ACCEPTED,
     summary="Cancel a queued or running job (its finished runs are kept)",
-    responses={404: {"description": "no such job"}, 409: {"description": "the job has ended"}},
+    responses={
+        404: {"description": "no such job"},
+        409: {"description": "the job has ended"},
+        **BODY_RESPONSES,
+    },
 )
 def cancel_job(job: JobDep, store: StoreDep) -> JobPublic:
     if job.terminal:

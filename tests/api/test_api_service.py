@@ -209,7 +209,7 @@ def test_idempotent_resubmission(main_server: Server) -> None:
     ("body", "needle"),
     [
         ({**small_spec("x", [99.0])}, "outside the allowed range [1, 45]"),
-        ({**small_spec("x", [20.0]), "out": "/tmp/elsewhere"}, "Extra inputs are not permitted"),
+        ({**small_spec("x", [20.0]), "out": "/tmp/elsewhere"}, "unknown field (allowed: name, "),
         ({**small_spec("x", [20.0], ["warp_drive"])}, "unknown planner 'warp_drive'"),
         ({**small_spec("x", [20.0]), "sampling": {"method": "lhs"}}, "needs n"),
         ({"preset": "/etc/passwd"}, "String should match pattern"),
@@ -232,7 +232,7 @@ def test_not_found_and_bad_ids(main_server: Server) -> None:
             c.post(
                 "/v1/jobs", content=b"{not json", headers={"Content-Type": "application/json"}
             ).status_code
-            == 422
+            == 400
         )
         unknown = "0" * 32
         r = c.get(f"/v1/jobs/{unknown}")

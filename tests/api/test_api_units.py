@@ -160,9 +160,12 @@ def test_settings_reject_bad_values(field: str, value: Any, needle: str) -> None
 class FakeBatch:
     """``run_batch`` in-process: the real sink and row builder, runs one by one."""
 
-    def __init__(self, *, stop_after: int | None = None, fail: bool = False) -> None:
+    def __init__(
+        self, *, stop_after: int | None = None, fail: bool = False, run: Any = quick_run
+    ) -> None:
         self.stop_after = stop_after
         self.fail = fail
+        self.run = run
         self.calls = 0
 
     def __call__(self, spec: Any, out: Path, *, progress: Any, should_stop: Any, **_: Any) -> None:
@@ -176,7 +179,7 @@ class FakeBatch:
             for n, (i, rs) in enumerate(todo):
                 if should_stop() or (self.stop_after is not None and n >= self.stop_after):
                     return
-                writer.append(execute_run(rs, i, "none", quick_run, None).row)
+                writer.append(execute_run(rs, i, "none", self.run, None).row)
                 progress(Progress(len(existing) + n + 1, 0, len(runs), len(existing), 60.0, 1.0))
 
 
@@ -222,6 +225,36 @@ def test_runner_failure_and_time_limit(tmp_path: Path) -> None:
     after = store.get(job.id)
     assert after is not None and after.runs_done == 0
     assert "time limit of 1e-09 s (job_time_limit_s)" in (after.error or "")
+
+
+def _failing_run(spec: Any, *, trace: bool = False) -> Any:
+    raise RuntimeError("solver exploded")
+
+
+def _failing_at_20(spec: Any, *, trace: bool = False) -> Any:
+    if spec.scenario.ego_speed_mps == 20.0:
+        raise RuntimeError("solver exploded")
+    return quick_run(spec, trace=trace)
+
+
+def test_runner_records_failed_runs(tmp_path: Path) -> None:
+    """All runs failed: the job failed, saying so; some failed: succeeded with the count."""
+    from api.models import JobPublic
+
+    runner, store, _ = _runner(tmp_path / "all", FakeBatch(run=_failing_run))
+    job = _submit(store, _spec(scenario={"ego_speed_mps": [20.0, 30.0]}))
+    assert runner.run_job(job) == "failed"
+    after = store.get(job.id)
+    assert after is not None and (after.runs_done, after.runs_failed) == (4, 4)
+    assert after.error == "every run ended in an error (4 rows with status = error)"
+
+    runner, store, _ = _runner(tmp_path / "some", FakeBatch(run=_failing_at_20))
+    job = _submit(store, _spec(scenario={"ego_speed_mps": [20.0, 30.0]}))
+    assert runner.run_job(job) == "succeeded"
+    after = store.get(job.id)
+    assert after is not None and after.error is None
+    public = json.loads(JobPublic.from_record(after, detail=True).model_dump_json())
+    assert public["progress"]["failed"] == 2 and public["progress"]["done"] == 4
 
 
 def test_runner_cancel_and_drain_then_resume(tmp_path: Path) -> None:
