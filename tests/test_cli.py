@@ -152,9 +152,15 @@ def test_a_wrong_choice_fails_at_parsing_with_the_choices(capsys, command, flag)
     assert all(f"'{name}'" in err for name in _choices(command, flag))
 
 
-def test_a_bad_number_names_the_field_without_pydantic_noise(capsys):
-    assert main(["run", "--ego-speed", "99"]) == 2
-    err = capsys.readouterr().err
-    assert (
-        err == "espp-traffic run: error: ego_speed_mps: Input should be less than or equal to 45\n"
+def test_a_bad_number_names_the_flag_and_the_field_without_pydantic_noise(capsys):
+    assert main(["run", "--ego-speed", "0", "--mu", "5"]) == 2
+    assert capsys.readouterr().err.splitlines() == [
+        "espp-traffic run: error: --ego-speed (ego_speed_mps): Input should be greater than "
+        "or equal to 1",
+        "espp-traffic run: error: --mu (mu): Input should be less than or equal to 1.2",
+    ]
+    assert main(["scene", "--speed", "99"]) == 2
+    assert capsys.readouterr().err == (
+        "espp-traffic scene: error: --speed (ego_speed_mps): Input should be less than or "
+        "equal to 45\n"
     )

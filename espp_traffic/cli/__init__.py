@@ -63,4 +63,4 @@ def _problems(exc: ValueError) -> list[str]:
 
         model = BatchSpec if exc.title == "BatchSpec" else None
         return [str(issue) for issue in spec_issues(exc, model)]
-    return [str(exc)]
+    return str(exc).splitlines()

@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, get_args
+from typing import Any, TypeVar, get_args
 
 from espp_traffic.planning import planner_names
 from espp_traffic.schema import Backend
@@ -17,6 +17,9 @@ from espp_traffic.vehicle.params import VEHICLE_CLASSES
 #: row (or a replay differs, or a single run failed); bad arguments or an invalid spec;
 #: every run of a batch ended in an error row; interrupted (Ctrl-C, resumable).
 EXIT_OK, EXIT_RUNS_FAILED, EXIT_USAGE, EXIT_ALL_RUNS_FAILED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+
+
+T = TypeVar("T")
 
 
 def vehicle_choices() -> list[str]:
@@ -52,6 +55,23 @@ def add_scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mu", type=float, default=0.75, help="road friction (default 0.75)")
     p.add_argument("--json", action="store_true", help="print the result row as JSON")
     p.add_argument("--trace", metavar="FILE", help="write the time series as CSV")
+
+
+def with_flags(flags: Mapping[str, str], make: Callable[[], T]) -> T:
+    """``make()``; a pydantic ``ValidationError`` becomes a ``ValueError`` with one
+    ``--flag (field): message`` line per problem (``flags``: field -> flag)."""
+    from pydantic import ValidationError
+
+    from espp_traffic.batch.spec import spec_issues
+
+    try:
+        return make()
+    except ValidationError as exc:
+        lines = [
+            f"{flags[i.path]} ({i.path}): {i.message}" if i.path in flags else str(i)
+            for i in spec_issues(exc)
+        ]
+        raise ValueError("\n".join(lines)) from None
 
 
 def print_run(out: Any, as_json: bool, keys: Sequence[str] | None, width: int) -> int:

@@ -10,8 +10,20 @@ from espp_traffic.cli._common import (
     cutin_choices,
     network_choices,
     print_run,
+    with_flags,
     write_run_trace,
 )
+
+#: the scenario field each flag sets (for the error messages)
+FLAGS = {
+    "seed": "--seed",
+    "ego_speed_mps": "--ego-speed",
+    "gap_m": "--gap",
+    "lat_speed_mps": "--lat-speed",
+    "cutter_decel_mps2": "--decel",
+    "mu": "--mu",
+    "traffic_vph": "--traffic",
+}
 
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -35,11 +47,9 @@ def main(args: argparse.Namespace) -> int:
     from espp_traffic.runner import run_one
     from espp_traffic.schema import RunSpec, ScenarioParams
 
-    spec = RunSpec(
-        run_id="run",
-        planner=args.planner,
-        seed=args.seed,
-        scenario=ScenarioParams(
+    scenario = with_flags(
+        FLAGS,
+        lambda: ScenarioParams(
             backend="sumo",
             network=args.network,
             cutin=args.cutin,
@@ -51,6 +61,10 @@ def main(args: argparse.Namespace) -> int:
             traffic_vph=args.traffic,
             vehicle=args.vehicle,
         ),
+    )
+    spec = with_flags(
+        FLAGS,
+        lambda: RunSpec(run_id="run", planner=args.planner, seed=args.seed, scenario=scenario),
     )
     options: dict[str, Any] = {"fcd_file": args.fcd} if args.fcd else {}
     out = run_one(spec, trace=bool(args.trace), **options)

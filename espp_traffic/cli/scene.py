@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from espp_traffic.cli._common import add_scenario_args, print_run, write_run_trace
+from espp_traffic.cli._common import add_scenario_args, print_run, with_flags, write_run_trace
 
 #: The columns printed without ``--json``.
 SCENE_KEYS = (
@@ -35,13 +35,13 @@ def main(args: argparse.Namespace) -> int:
     from espp_traffic.runner import run_one
     from espp_traffic.schema import RunSpec, ScenarioParams
 
-    spec = RunSpec(
-        run_id="scene",
-        planner=args.planner,
-        scenario=ScenarioParams(
+    scenario = with_flags(
+        {"ego_speed_mps": "--speed", "mu": "--mu"},
+        lambda: ScenarioParams(
             backend="harness", ego_speed_mps=args.speed, mu=args.mu, vehicle=args.vehicle
         ),
     )
+    spec = RunSpec(run_id="scene", planner=args.planner, scenario=scenario)
     out = run_one(spec, trace=bool(args.trace))
     write_run_trace(out, args.trace)
     return print_run(out, args.json, SCENE_KEYS, width=24)
