@@ -1,9 +1,13 @@
 """The trace endpoint's two bounds: run ids indexed once per spec, replays queued up to a limit.
 
 ``RunIndex`` expands a job's spec once (``espp_traffic.batch.expand``) into
-``run_id -> (scenario index, RunSpec JSON)`` and keeps the indexes of the last
+``run_id -> position in the expansion`` and keeps the indexes of the last
 ``max_specs`` specs by ``spec_hash``: a request for a run, known or not, is a
-dictionary look-up after the first (at 100,000 runs the expansion takes seconds).
+dictionary look-up after the first (at 100,000 runs the expansion takes seconds;
+the index holds ids and integers only, about 10 MB, where the RunSpecs would take
+over 100 MB). The replay itself, in a worker process, expands the spec again to
+get its ``RunSpec`` (:func:`replay_run`): that costs the worker the same seconds,
+bounded by the queue, and keeps the service's memory small.
 
 ``ReplayQueue`` admits at most ``limit`` replays running or waiting at once; one
 more is refused (the route answers 429 with ``Retry-After``). Requests for the
@@ -20,17 +24,16 @@ from typing import Any
 
 
 class RunIndex:
-    """``run_id -> (scenario index, RunSpec JSON)`` per spec hash, the last ``max_specs``."""
+    """``run_id -> position in expand(spec)`` per spec hash, the last ``max_specs``."""
 
     def __init__(self, max_specs: int = 4) -> None:
         self.max_specs = max_specs
-        self.builds = 0  # expansions done (what the bound saves is visible in tests)
-        self._indexes: OrderedDict[str, dict[str, tuple[int, str]]] = OrderedDict()
+        self._indexes: OrderedDict[str, dict[str, int]] = OrderedDict()
         self._lock = threading.Lock()
 
-    def find(self, spec: dict[str, Any], spec_hash: str, run_id: str) -> tuple[int, str] | None:
-        """The run's scenario index and ``RunSpec`` as JSON, or ``None`` (blocking: call
-        it in a thread)."""
+    def find(self, spec: dict[str, Any], spec_hash: str, run_id: str) -> int | None:
+        """The run's position in the expansion, or ``None`` (blocking: call it in a
+        thread)."""
         with self._lock:  # one expansion per spec, even for concurrent first requests
             index = self._indexes.get(spec_hash)
             if index is None:
@@ -41,12 +44,27 @@ class RunIndex:
             self._indexes.move_to_end(spec_hash)
         return index.get(run_id)
 
-    def _build(self, spec: dict[str, Any]) -> dict[str, tuple[int, str]]:
+    @staticmethod
+    def _build(spec: dict[str, Any]) -> dict[str, int]:
         from espp_traffic.batch import expand
         from espp_traffic.batch.spec import parse_spec
 
-        self.builds += 1
-        return {rs.run_id: (i, rs.model_dump_json()) for i, rs in expand(parse_spec(spec))}
+        return {rs.run_id: k for k, (_, rs) in enumerate(expand(parse_spec(spec)))}
+
+
+def replay_run(
+    spec: dict[str, Any], position: int, run_id: str, run_fn: str | None, target: str
+) -> str:
+    """Worker-process entry: the run at ``position`` of ``expand(spec)`` replayed with its
+    trace into ``target`` (:func:`api.results.replay_trace`); returns the path written."""
+    from api.results import replay_trace
+    from espp_traffic.batch import expand
+    from espp_traffic.batch.spec import parse_spec
+
+    _, run_spec = expand(parse_spec(spec))[position]
+    if run_spec.run_id != run_id:  # the expansion is deterministic: never expected
+        raise RuntimeError(f"position {position} of the spec is {run_spec.run_id}, not {run_id}")
+    return replay_trace(run_spec.model_dump_json(), run_fn, target)
 
 
 class ReplayQueueFull(Exception):

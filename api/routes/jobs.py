@@ -44,7 +44,7 @@ from api.deps import (
 )
 from api.jobs import count_runs
 from api.models import JobList, JobPublic, PresetRef, ValidationErrors
-from api.replays import ReplayQueue, ReplayQueueFull, RunIndex
+from api.replays import ReplayQueue, ReplayQueueFull, RunIndex, replay_run
 from api.store import IdempotencyConflict, JobStatus, QueueFull
 from espp_traffic.batch.sink import COMPARISON_CSV, SUMMARY_CSV
 
@@ -365,14 +365,13 @@ async def get_trace(
     found = await run_in_threadpool(index.find, job.spec, job.spec_hash, run_id)
     if found is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"job {job.id} has no run {run_id}")
-    _, run_spec_json = found
     target = results.trace_cache_path(settings, job.id, run_id)
     if not target.is_file():
         pool = request.app.state.trace_pool()
 
         async def replay() -> Any:
             return await asyncio.wrap_future(
-                pool.submit(results.replay_trace, run_spec_json, settings.run_fn, str(target))
+                pool.submit(replay_run, job.spec, found, run_id, settings.run_fn, str(target))
             )
 
         queue: ReplayQueue = request.app.state.replay_queue
