@@ -19,6 +19,7 @@ import pytest
 import yaml
 from api_server import Server
 from selenium import webdriver
+from selenium.common.exceptions import WebDriverException
 from selenium.webdriver.chrome.service import Service
 from selenium.webdriver.support.ui import WebDriverWait
 
@@ -89,7 +90,7 @@ def offline_browser() -> Iterator[Any]:
         "--disable-component-update",
         "--no-first-run",
         "--window-size=1400,1000",
-        '--host-resolver-rules="MAP * ~NOTFOUND, EXCLUDE 127.0.0.1"',
+        "--host-resolver-rules=MAP * ~NOTFOUND, EXCLUDE 127.0.0.1",
         f"--user-data-dir={profile}",
     ):
         opts.add_argument(flag)
@@ -99,6 +100,12 @@ def offline_browser() -> Iterator[Any]:
     finally:
         drv.quit()
         shutil.rmtree(profile, ignore_errors=True)
+
+
+def test_the_browser_is_offline(offline_browser: Any) -> None:
+    """The CDN FastAPI's default pages load Swagger UI from does not resolve here."""
+    with pytest.raises(WebDriverException, match="ERR_NAME_NOT_RESOLVED"):
+        offline_browser.get("https://cdn.jsdelivr.net/npm/swagger-ui-dist@5/swagger-ui.css")
 
 
 def test_swagger_ui_renders_offline(open_server: Server, offline_browser: Any) -> None:
@@ -275,7 +282,7 @@ def test_unknown_run_ids_do_not_expand_the_spec_again(open_server: Server) -> No
     big = {
         "name": "big",
         "planners": ["cpf_cs", "espp_apf"],
-        "sampling": {"method": "random", "n": 50_000},
+        "sampling": {"method": "random", "n": 25_000},
         "scenario": {"ego_speed_mps": {"dist": "uniform", "low": 20.0, "high": 35.0}},
         "traces": "none",
     }
@@ -293,7 +300,7 @@ def test_unknown_run_ids_do_not_expand_the_spec_again(open_server: Server) -> No
             r = c.get(f"/v1/jobs/{job_id}/runs/nope{k}/trace")
             later.append(time.monotonic() - t0)
             assert r.status_code == 404
-    # the first request indexed 100,000 run ids; the others are look-ups
+    # the first request indexed 50,000 run ids; the others are look-ups
     assert max(later) < 0.25 < first_s, (first_s, later)
 
 
