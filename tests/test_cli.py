@@ -127,6 +127,7 @@ CHOICE_FLAGS = [
     ("run", "--cutin"),
     ("vehicle-report", "--vehicle"),
     ("paper-table", "--backend"),
+    ("dashboard", "--plotly-js"),
 ]
 
 
