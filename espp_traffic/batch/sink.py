@@ -6,6 +6,23 @@ run finishes, in completion order; a rerun of the same spec into the same
 folder skips the run ids already there. A folder whose manifest holds another
 spec is refused with both spec hashes named.
 
+Faults
+------
+``manifest.json``, ``summary.csv``, ``comparison.csv`` and the traces are
+written whole or not at all (:func:`write_atomic`: a temporary file in the same
+folder, fsync, rename). ``runs.csv`` is appended; each line this version
+writes ends with a ``record_crc32`` cell (CRC-32 of the rest of the line), so
+a record torn or edited anywhere in the file is told apart from a good one.
+Files written before that column existed (the committed studies) have no
+such cell and read exactly as before. A write the file system refuses
+(ENOSPC, EACCES, EROFS) is an ``OSError`` naming the file.
+
+Resume (:func:`open_results_dir`) recomputes the manifest's ``spec_hash`` from
+its ``spec`` (a mismatch is refused naming both hashes) and checks every
+line of ``runs.csv`` (:func:`repair_runs`): a torn, edited or invalid line is
+dropped (the file rewritten atomically without it, the drop logged) and its
+run is run again.
+
 Values are written so that they read back exactly: floats as Python's
 shortest round-trip ``repr``, ``None`` as an empty field, booleans as
 ``True``/``False``.
@@ -18,6 +35,11 @@ all go through them, so they agree on every row.
 
 * A half-written last line (a batch killed during a write) is not a row: it is
   left out, and resume runs that run again.
+* A file whose header ends with ``record_crc32`` has a record check on every
+  line; a line whose check does not match is a ``ValueError`` naming the file
+  and the line (the file was torn or edited; resume drops the line and reruns
+  its run). A file without that column (written before it existed) is read
+  with no record checks.
 * Columns are typed from ``RunResult``: ``str`` as written (a ``Literal``
   field must hold one of its values), ``bool`` from ``True``/``False``, ``int``
   and ``float`` as numbers, an empty cell ``None`` (NaN in a float column)
@@ -38,19 +60,24 @@ all go through them, so they agree on every row.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
+import logging
 import math
+import os
 import platform
 import types
 import typing
+import zlib
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
+from pydantic import ValidationError
 from pydantic_core import PydanticUndefined
 
 from espp_traffic import __version__
@@ -58,6 +85,7 @@ from espp_traffic.batch.spec import (
     BatchSpec,
     Choice,
     canonical_json,
+    parse_spec,
     spec_hash,
     swept_parameters,
 )
@@ -66,11 +94,16 @@ from espp_traffic.schema import RunResult, ScenarioParams
 if TYPE_CHECKING:
     import pandas as pd
 
+log = logging.getLogger("espp_traffic.batch")
+
 MANIFEST_JSON = "manifest.json"
 RUNS_CSV = "runs.csv"
 SUMMARY_CSV = "summary.csv"
 COMPARISON_CSV = "comparison.csv"
 TRACES_DIR = "traces"
+#: the last column of a ``runs.csv`` this version writes: CRC-32 (8 hex digits) of
+#: the line before it (the other cells as written, comma-separated, without the comma)
+RECORD_CHECK = "record_crc32"
 MANIFEST_KEYS = (
     "name",
     "spec",
@@ -88,6 +121,63 @@ MANIFEST_KEYS = (
 def runs_columns() -> list[str]:
     """The columns of ``runs.csv``: ``RunResult.columns()`` then ``scenario_index``."""
     return [*RunResult.columns(), "scenario_index"]
+
+
+def file_columns() -> list[str]:
+    """The header of a ``runs.csv`` this version writes: :func:`runs_columns` and
+    :data:`RECORD_CHECK`."""
+    return [*runs_columns(), RECORD_CHECK]
+
+
+def record_check(line: str) -> str:
+    """The :data:`RECORD_CHECK` cell of a line whose other cells are ``line``
+    (CSV-encoded, no trailing comma or newline)."""
+    return f"{zlib.crc32(line.encode('utf-8')):08x}"
+
+
+def _encode_cells(cells: list[str]) -> str:
+    """``cells`` as one CSV record, as the writer writes it, without its newline."""
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerow(cells)  # "\n" in a cell is quoted
+    return buf.getvalue()[:-1]
+
+
+def os_error_with_path(exc: OSError, path: Path | str) -> OSError:
+    """``exc`` with ``path`` as its file name (a write on an open file names none)."""
+    if exc.filename is not None:
+        return exc
+    out = type(exc)(exc.errno, exc.strerror or str(exc), str(path))
+    out.__cause__ = exc
+    return out
+
+
+def write_atomic(path: Path, data: str | bytes) -> Path:
+    """Write ``data`` to ``path`` whole or not at all: a temporary file in the same
+    folder, flushed and fsynced, then renamed over ``path`` (the folder fsynced too).
+
+    On any failure the temporary file is removed and ``path`` is left as it was;
+    an ``OSError`` names the file.
+    """
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    raw = data.encode("utf-8") if isinstance(data, str) else data
+    try:
+        with tmp.open("wb") as fh:
+            fh.write(raw)
+            fh.flush()
+            os.fsync(fh.fileno())
+        tmp.replace(path)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise os_error_with_path(exc, path) from exc
+    with contextlib.suppress(OSError):  # the rename reaches the disk with its folder
+        fd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+    return path
 
 
 def wall_clock_columns() -> list[str]:
@@ -184,85 +274,250 @@ def build_manifest(spec: BatchSpec, n_runs: int) -> dict[str, Any]:
 
 
 def read_manifest(out_dir: Path) -> dict[str, Any]:
+    """``manifest.json`` decoded; a ``ValueError`` naming the file when it is missing,
+    not JSON, or not an object."""
     path = Path(out_dir) / MANIFEST_JSON
     if not path.is_file():
         raise ValueError(f"{out_dir}: no {MANIFEST_JSON}; not a batch results folder")
-    return json.loads(path.read_text(encoding="utf-8"))
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: not a readable manifest ({exc})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: not a readable manifest (not a JSON object)")
+    return data
 
 
-def _repair_tail(path: Path) -> None:
-    """Drop a half-written last line (a batch killed in the middle of a write)."""
-    data = path.read_bytes()
-    if data and not data.endswith(b"\n"):
-        with path.open("r+b") as fh:
-            fh.truncate(data.rfind(b"\n") + 1)
+def check_manifest(out_dir: Path) -> dict[str, Any]:
+    """:func:`read_manifest`, with its ``spec_hash`` recomputed from its ``spec``.
+
+    Raises
+    ------
+    ValueError
+        When the recorded ``spec_hash`` is not the hash of the recorded ``spec``
+        (one was edited): both hashes are named.
+    """
+    manifest = read_manifest(out_dir)
+    path = Path(out_dir) / MANIFEST_JSON
+    try:
+        spec = parse_spec(manifest.get("spec"), f"{path}: spec")
+    except (ValidationError, ValueError) as exc:
+        raise ValueError(f"{path}: its spec is not a valid spec: {exc}") from None
+    recorded, actual = manifest.get("spec_hash"), spec_hash(spec)
+    if recorded != actual:
+        raise ValueError(
+            f"{path}: spec_hash {recorded} is recorded, but its spec hashes to {actual}: "
+            "the manifest was edited; its rows may not belong to this spec"
+        )
+    return manifest
+
+
+@dataclass(frozen=True, slots=True)
+class DroppedRow:
+    """A ``runs.csv`` line resume left out (its run is run again)."""
+
+    line: int
+    run_id: str
+    reason: str
+
+
+def _check_line(
+    cells: list[str], header: list[str], types_: dict[str, ColumnType], seen: set[str]
+) -> str | None:
+    """Why a split line of ``runs.csv`` is not a good row (``None``: it is)."""
+    if len(cells) != len(header):
+        return f"{len(cells)} fields for a header of {len(header)} (a torn line)"
+    checked = header[-1] == RECORD_CHECK
+    if checked and record_check(_encode_cells(cells[:-1])) != cells[-1]:
+        return "its record check does not match (a torn or edited line)"
+    row = dict(zip(header, cells, strict=True))
+    run_id = row.get("run_id", "")
+    if not run_id:
+        return "column run_id is empty"
+    if run_id in seen:
+        return "a second row of this run id"
+    typed: dict[str, Any] = {}
+    for name, col in types_.items():
+        try:
+            typed[name] = _parse_cell(row[name], col)
+        except ValueError as exc:
+            return f"column {name}: {row[name]!r} is not {exc}"
+    typed.pop("scenario_index")
+    try:
+        RunResult.model_validate(typed)
+    except ValidationError as exc:
+        first = exc.errors(include_url=False)[0]
+        return f"not a valid RunResult ({'.'.join(map(str, first['loc']))}: {first['msg']})"
+    if not typed["planner"]:
+        return "column planner is empty"
+    return None
+
+
+def _records(text: str) -> list[str]:
+    """``text`` cut into CSV records with their newline (a quoted cell may hold one):
+    a record ends at the first newline after an even number of quote characters."""
+    out: list[str] = []
+    start = quotes = 0
+    for i, ch in enumerate(text):
+        if ch == '"':
+            quotes += 1
+        elif ch == "\n" and quotes % 2 == 0:
+            out.append(text[start : i + 1])
+            start, quotes = i + 1, 0
+    if start < len(text):
+        out.append(text[start:])
+    return out
+
+
+def repair_runs(out_dir: Path) -> list[DroppedRow]:
+    """Check every line of ``runs.csv`` against ``RunResult`` (and its record check);
+    rewrite the file atomically without the lines that fail, log each, return them.
+
+    A half-written last line is dropped too. Good lines are kept byte for byte,
+    in their order. The header must be this version's (with or without
+    :data:`RECORD_CHECK`).
+
+    Raises
+    ------
+    ValueError
+        When the header is not this version's.
+    """
+    path = Path(out_dir) / RUNS_CSV
+    if not path.is_file():
+        return []
+    text = path.read_bytes().decode("utf-8", errors="replace")
+    lines = _records(text)
+    if not lines:
+        return []
+    header = next(csv.reader(io.StringIO(lines[0])), [])
+    if header not in (runs_columns(), file_columns()):
+        raise ValueError(
+            f"out: {path} has other columns than this version writes (see docs/results-schema.md)"
+        )
+    if not lines[0].endswith("\n"):  # killed while writing the header: no runs yet
+        write_atomic(path, b"")
+        return []
+    types_ = column_types()
+    kept = [lines[0]]
+    dropped: list[DroppedRow] = []
+    seen: set[str] = set()
+    for number, line in enumerate(lines[1:], start=2):
+        if not line.endswith("\n"):
+            reason: str | None = "a half-written last line"
+            cells: list[str] = []
+        else:
+            try:
+                cells = next(csv.reader(io.StringIO(line)), [])
+            except csv.Error as exc:
+                cells = []
+                reason = f"not CSV ({exc})"
+            else:
+                reason = _check_line(cells, header, types_, seen)
+        if reason is None:
+            seen.add(cells[header.index("run_id")])
+            kept.append(line)
+            continue
+        run_id = cells[0] if cells and header[0] == "run_id" else ""
+        dropped.append(DroppedRow(number, run_id, reason))
+    if dropped:
+        write_atomic(path, "".join(kept).encode("utf-8"))
+        for d in dropped:
+            log.warning(
+                "%s: line %d (run %s) dropped, to be run again: %s",
+                path,
+                d.line,
+                d.run_id or "?",
+                d.reason,
+            )
+    return dropped
 
 
 def open_results_dir(out_dir: Path, spec: BatchSpec, n_runs: int) -> set[str]:
     """Prepare ``out_dir`` for ``spec``; return the run ids already in ``runs.csv``.
 
+    A new folder gets its manifest (written atomically). An existing one has its
+    manifest checked (:func:`check_manifest`) and ``runs.csv`` repaired
+    (:func:`repair_runs`: the runs of dropped lines are not returned, so they run
+    again). A manifest that cannot be read in a folder with no runs yet (a
+    write the disk refused, before this version wrote it atomically) is
+    written again.
+
     Raises
     ------
     ValueError
         If the folder holds another spec's runs (both hashes are named), a
-        ``runs.csv`` without a manifest or with other columns, or a row
-        :func:`read_rows` refuses.
+        manifest whose ``spec_hash`` is not its spec's, a ``runs.csv`` without
+        a manifest or with other columns.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     manifest_path = out_dir / MANIFEST_JSON
     runs_path = out_dir / RUNS_CSV
     digest = spec_hash(spec)
+    has_runs = runs_path.is_file() and runs_path.read_bytes().count(b"\n") > 1
     if manifest_path.is_file():
-        old = read_manifest(out_dir).get("spec_hash")
-        if old != digest:
+        try:
+            old = check_manifest(out_dir).get("spec_hash")
+        except ValueError:
+            if has_runs:
+                raise
+            log.warning("%s: unreadable and no runs yet; written again", manifest_path)
+            old = None
+            manifest_path.unlink()
+        if old is not None and old != digest:
             raise ValueError(
                 f"out: {out_dir} holds the runs of another spec (spec_hash {old}); this spec "
                 f"has spec_hash {digest}; choose another folder"
             )
-    elif runs_path.exists():
+    elif has_runs:
         raise ValueError(f"out: {out_dir} holds a {RUNS_CSV} but no {MANIFEST_JSON}")
-    else:
-        manifest_path.write_text(
-            json.dumps(build_manifest(spec, n_runs), indent=2) + "\n", encoding="utf-8"
-        )
+    if not manifest_path.is_file():
+        write_atomic(manifest_path, json.dumps(build_manifest(spec, n_runs), indent=2) + "\n")
     if not runs_path.exists():
         return set()
-    _repair_tail(runs_path)
-    with runs_path.open(newline="", encoding="utf-8") as fh:
-        header = next(csv.reader(fh), None)
-    if header is None:
-        return set()
-    if header != runs_columns():
-        raise ValueError(
-            f"out: {runs_path} has other columns than this version writes "
-            f"(see docs/results-schema.md)"
-        )
+    repair_runs(out_dir)
     return {row["run_id"] for row in read_rows(out_dir)}
 
 
 class RunsWriter:
-    """Appends rows to ``runs.csv``, one flushed line per finished run."""
+    """Appends rows to ``runs.csv``, one flushed line per finished run.
+
+    A new (or empty) file gets :func:`file_columns` and every line its record
+    check; a file written before record checks existed is continued in its own
+    format (no check cell). An ``OSError`` (a full disk) names the file.
+    """
 
     def __init__(self, out_dir: Path) -> None:
         self.path = Path(out_dir) / RUNS_CSV
         new = not self.path.exists() or self.path.stat().st_size == 0
-        self._fh = self.path.open("a", newline="", encoding="utf-8")
-        self._writer = csv.DictWriter(self._fh, fieldnames=runs_columns(), lineterminator="\n")
-        if new:
-            self._writer.writeheader()
-            self._fh.flush()
+        self.checked = True
+        if not new:
+            with self.path.open(newline="", encoding="utf-8") as fh:
+                self.checked = next(csv.reader(fh), []) == file_columns()
+        try:
+            self._fh = self.path.open("a", newline="", encoding="utf-8")
+            if new:
+                self._fh.write(_encode_cells(file_columns()) + "\n")
+                self._fh.flush()
+        except OSError as exc:
+            raise os_error_with_path(exc, self.path) from exc
 
     def append(self, row: dict[str, Any]) -> None:
-        buf = io.StringIO()
-        csv.DictWriter(buf, fieldnames=runs_columns(), lineterminator="\n").writerow(
-            format_row(row)
-        )
-        self._fh.write(buf.getvalue())  # one write per row: a kill leaves at most one half line
-        self._fh.flush()
+        cells = list(format_row(row).values())
+        line = _encode_cells(cells)
+        if self.checked:
+            line += "," + record_check(line)
+        try:
+            self._fh.write(line + "\n")  # one write per row: a kill leaves at most one half line
+            self._fh.flush()
+        except OSError as exc:
+            raise os_error_with_path(exc, self.path) from exc
 
     def close(self) -> None:
-        self._fh.close()
+        try:
+            self._fh.close()
+        except OSError as exc:  # the buffer could not be written (a full disk)
+            raise os_error_with_path(exc, self.path) from exc
 
     def __enter__(self) -> RunsWriter:
         return self
@@ -286,15 +541,13 @@ def write_trace(
     """
     target = path if path is not None else Path(out_dir) / TRACES_DIR / f"{run_id}.csv"
     target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(target.name + ".part")
-    trace.to_csv(tmp, index=False, float_format=float_format)
-    tmp.replace(target)
-    return target
+    return write_atomic(target, trace.to_csv(index=False, float_format=float_format))
 
 
 def _complete_text(path: Path) -> str:
     """The file's text up to its last newline (a half-written last line left out)."""
-    text = path.read_text(encoding="utf-8")
+    with path.open(encoding="utf-8", newline="") as fh:
+        text = fh.read()
     if text and not text.endswith("\n"):
         text = text[: text.rfind("\n") + 1]
     return text
@@ -375,6 +628,9 @@ def _read_checked(out_dir: Path) -> tuple[list[dict[str, str]], list[dict[str, A
         return [], []
     reader = csv.DictReader(io.StringIO(text))
     header = list(reader.fieldnames or [])
+    checked = bool(header) and header[-1] == RECORD_CHECK
+    if checked:
+        header = header[:-1]
     types_ = column_types()
     unknown = [c for c in header if c not in types_]
     if unknown:
@@ -391,6 +647,13 @@ def _read_checked(out_dir: Path) -> tuple[list[dict[str, str]], list[dict[str, A
     for line, row in enumerate(reader, start=2):
         if None in row or any(v is None for v in row.values()):
             raise ValueError(f"{path}: line {line} has another number of fields than the header")
+        if checked:
+            check = row.pop(RECORD_CHECK)
+            if record_check(_encode_cells([row[c] for c in header])) != check:
+                raise ValueError(
+                    f"{path}: line {line}: its {RECORD_CHECK} does not match (a torn or edited "
+                    "record); resuming the batch drops it and runs it again"
+                )
         run_id = row.get("run_id", "")
         if not run_id:
             raise ValueError(f"{path}: line {line}: column run_id is empty")
@@ -423,7 +686,8 @@ def stored_columns(out_dir: Path) -> tuple[str, ...]:
     if not path.is_file():
         return ()
     text = _complete_text(path)
-    return tuple(next(csv.reader(io.StringIO(text)), [])) if text else ()
+    header = next(csv.reader(io.StringIO(text)), []) if text else []
+    return tuple(c for c in header if c != RECORD_CHECK)
 
 
 def read_rows(out_dir: Path) -> list[dict[str, str]]:

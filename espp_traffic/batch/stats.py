@@ -40,6 +40,7 @@ from espp_traffic.batch.sink import (
     RUNS_CSV,
     SUMMARY_CSV,
     read_runs,
+    write_atomic,
 )
 from espp_traffic.batch.spec import (
     PLANNER_PARAM_DOMAIN,
@@ -340,6 +341,7 @@ def write_statistics(out_dir: str | Path) -> tuple[Path, Path]:
         planners = list(dict.fromkeys(runs["planner"]))
         bins = _bins_from_data(runs)
     summary_path, comparison_path = out / SUMMARY_CSV, out / COMPARISON_CSV
-    summarize(runs, planners, bins).to_csv(summary_path, index=False, na_rep="")
-    compare(runs, planners).to_csv(comparison_path, index=False, na_rep="")
+    # whole files or none (a full disk leaves the previous tables in place)
+    write_atomic(summary_path, summarize(runs, planners, bins).to_csv(index=False, na_rep=""))
+    write_atomic(comparison_path, compare(runs, planners).to_csv(index=False, na_rep=""))
     return summary_path, comparison_path

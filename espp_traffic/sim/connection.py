@@ -18,10 +18,14 @@ Two drivers with the same API:
 
 Any SUMO exception inside :meth:`SumoConnection.start` or :meth:`SumoConnection.guarded`
 becomes a :class:`~espp_traffic.world.WorldError` saying what was being done.
+SUMO says why it refused to start (``Unknown from-node 'start' for edge
+'road'``) in its own messages, not in the exception (``Process Error``):
+:meth:`SumoConnection.start` adds those error lines to its error.
 """
 
 from __future__ import annotations
 
+import subprocess
 from collections.abc import Callable
 from types import ModuleType
 from typing import Any, Literal, TypeVar
@@ -35,6 +39,34 @@ DRIVERS: tuple[Driver, ...] = ("libsumo", "traci")
 _T = TypeVar("_T")
 
 _active: SumoConnection | None = None  # the connection that holds SUMO now
+#: characters of SUMO's own messages kept in a start error
+_MESSAGE_CHARS = 1500
+#: seconds the SUMO executable may take to say why it does not start
+_MESSAGE_TIMEOUT_S = 30.0
+
+
+def _sumo_messages(command: list[str]) -> str:
+    """What SUMO says when started with ``command``: its error lines, on one line.
+
+    libsumo keeps SUMO's messages in a buffered log written at some later
+    point, so the reason a start failed is read from the ``sumo`` executable
+    run with the same arguments (it stops at the same error, at once). ``""``
+    when there is no executable or it says nothing in ``_MESSAGE_TIMEOUT_S``.
+    """
+    try:
+        done = subprocess.run(
+            [str(sumo_binary("sumo")), *command[1:]],
+            capture_output=True,
+            text=True,
+            errors="replace",
+            timeout=_MESSAGE_TIMEOUT_S,
+            check=False,
+        )
+    except (OSError, subprocess.TimeoutExpired):
+        return ""
+    text = done.stderr + done.stdout
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip().startswith("Error")]
+    return " | ".join(lines)[-_MESSAGE_CHARS:]
 
 
 def _module(driver: Driver) -> ModuleType:
@@ -89,7 +121,7 @@ class SumoConnection:
         """Start SUMO with ``command`` (``command[0]`` is replaced by the executable).
 
         Closes any other open connection first. A failure to start is a
-        :class:`WorldError` with SUMO's message.
+        :class:`WorldError` with SUMO's own messages (read from its error log).
         """
         global _active
         if self.running:
@@ -106,7 +138,9 @@ class SumoConnection:
             ls.start(cmd)
         except self.errors() as exc:
             self._close_quietly(ls)
-            raise WorldError(f"SUMO failed to start: {exc}") from exc
+            said = _sumo_messages(cmd)
+            detail = f": {said}" if said else ""
+            raise WorldError(f"SUMO failed to start: {exc}{detail}") from exc
         self._running = True
         _active = self
 

@@ -18,7 +18,7 @@ from batch_fakes import comparable_rows, fake_run
 from espp_traffic.batch import executor
 from espp_traffic.batch.executor import execute_run, is_failure, run_batch
 from espp_traffic.batch.sampling import expand
-from espp_traffic.batch.sink import format_row, read_rows, runs_columns, wall_clock_columns
+from espp_traffic.batch.sink import file_columns, format_row, read_rows, wall_clock_columns
 from espp_traffic.batch.spec import BatchSpec, spec_hash
 
 HERE = Path(__file__).parent
@@ -54,7 +54,7 @@ def test_one_and_two_workers_give_the_same_rows(tmp_path):
     traces2 = sorted(p.name for p in (tmp_path / "w2" / "traces").glob("*.csv"))
     assert traces1 == traces2
     header = (tmp_path / "w1" / "runs.csv").read_text().splitlines()[0]
-    assert header.split(",") == runs_columns()
+    assert header.split(",") == file_columns()
 
 
 def test_trace_policies(tmp_path):

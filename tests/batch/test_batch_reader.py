@@ -7,6 +7,7 @@ does not parse, a file written before a column existed.
 from __future__ import annotations
 
 import csv
+import io
 import math
 from pathlib import Path
 from typing import Any
@@ -18,9 +19,11 @@ from api.jobs import count_rows
 from dashboards.build import load_results
 from espp_traffic.batch import expand, read_runs, write_statistics
 from espp_traffic.batch.sink import (
+    RECORD_CHECK,
     RunsWriter,
     open_results_dir,
     read_rows,
+    record_check,
     runs_columns,
 )
 from espp_traffic.batch.spec import BatchSpec
@@ -51,16 +54,24 @@ def write_folder(out: Path, rows: list[dict[str, Any]]) -> Path:
 
 
 def edit_cell(out: Path, run_id: str, column: str, text: str) -> None:
+    """Change one cell as a program would that also rewrites the record checks."""
     path = out / "runs.csv"
     with path.open(newline="", encoding="utf-8") as fh:
-        rows = list(csv.DictReader(fh))
+        reader = csv.DictReader(fh)
+        header = list(reader.fieldnames or [])
+        rows = list(reader)
+    assert header[-1] == RECORD_CHECK
     for r in rows:
         if r["run_id"] == run_id:
             r[column] = text
     with path.open("w", newline="", encoding="utf-8") as fh:
-        w = csv.DictWriter(fh, fieldnames=runs_columns(), lineterminator="\n")
-        w.writeheader()
-        w.writerows(rows)
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(header)
+        for r in rows:
+            cells = [r[c] for c in header[:-1]]
+            with_check = io.StringIO()
+            csv.writer(with_check, lineterminator="\n").writerow(cells)
+            w.writerow([*cells, record_check(with_check.getvalue()[:-1])])
 
 
 def four_rows() -> list[dict[str, Any]]:
@@ -118,9 +129,10 @@ def test_a_bad_cell_is_refused_by_every_reader_naming_run_and_column(
     for reader in (read_runs, write_statistics, load_results, count_rows, read_rows):
         with pytest.raises(ValueError, match=message):
             reader(out)
-    with pytest.raises(ValueError, match=message):  # resume refuses it too
-        open_results_dir(out, SPEC, len(RUNS))
     assert not (out / "summary.csv").exists()
+    # resume repairs the file first: the bad row is dropped, to be run again
+    assert open_results_dir(out, SPEC, len(RUNS)) == set(RUNS) - {"s00001-cpf_cs"}
+    assert [r["run_id"] for r in read_rows(out)] == [r for r in RUNS if r != "s00001-cpf_cs"]
 
 
 def test_columns_are_typed_from_the_schema(tmp_path: Path) -> None:
@@ -144,8 +156,10 @@ def test_columns_are_typed_from_the_schema(tmp_path: Path) -> None:
 
 
 def _drop_column(out: Path, column: str) -> None:
+    """The file as a version before ``column`` (and the record checks) wrote it."""
     frame = pd.read_csv(out / "runs.csv", dtype=str, keep_default_na=False)
-    frame.drop(columns=[column]).to_csv(out / "runs.csv", index=False)
+    gone = [column, RECORD_CHECK] if RECORD_CHECK in frame.columns else [column]
+    frame.drop(columns=gone).to_csv(out / "runs.csv", index=False)
 
 
 def test_a_file_written_before_a_column_existed_loads_with_the_default(tmp_path: Path) -> None:
@@ -171,6 +185,7 @@ def test_a_missing_column_without_default_and_an_unknown_column_are_refused(
         read_runs(out)
     out = write_folder(tmp_path / "b", four_rows())
     frame = pd.read_csv(out / "runs.csv", dtype=str, keep_default_na=False)
+    frame = frame.drop(columns=[RECORD_CHECK])
     frame.assign(colour="red").to_csv(out / "runs.csv", index=False)
     with pytest.raises(ValueError, match=r"unknown column\(s\): colour"):
         read_runs(out)

@@ -11,7 +11,13 @@ import pytest
 from batch_fakes import fake_run
 
 from espp_traffic.batch.executor import run_batch
-from espp_traffic.batch.sink import MANIFEST_KEYS, open_results_dir, runs_columns
+from espp_traffic.batch.sink import (
+    MANIFEST_KEYS,
+    RECORD_CHECK,
+    file_columns,
+    open_results_dir,
+    runs_columns,
+)
 from espp_traffic.batch.spec import BatchSpec
 from espp_traffic.batch.stats import COMPARISON_COLUMNS, SUMMARY_COLUMNS
 from espp_traffic.loop import TRACE_COLUMNS
@@ -57,7 +63,8 @@ def header(path: Path) -> list[str]:
 
 def test_runs_csv_is_documented_column_for_column(batch_dir):
     doc = documented()["runs.csv"]
-    assert doc == [*RunResult.columns(), "scenario_index"] == runs_columns()
+    assert doc == [*RunResult.columns(), "scenario_index", RECORD_CHECK] == file_columns()
+    assert doc[:-1] == runs_columns()
     assert header(batch_dir / "runs.csv") == doc
 
 

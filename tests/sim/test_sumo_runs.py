@@ -4,6 +4,7 @@ import pytest
 
 from espp_traffic.runner import WALL_CLOCK_COLUMNS, run_one
 from espp_traffic.schema import RunSpec, ScenarioParams
+from espp_traffic.sim.network import NETS_DIR
 
 pytestmark = pytest.mark.sumo
 
@@ -23,6 +24,19 @@ def test_a_sumo_failure_becomes_an_error_row_and_the_next_run_works():
     assert bad.result.ego_speed_mps == 30.0 and bad.result.planner == "espp_apf"
     good = run_one(spec())
     assert good.result.status == "ok", good.result.error
+
+
+def test_a_network_sumo_refuses_gives_sumos_own_message_in_the_row(tmp_path):
+    # the shipped network without its start junction: our reader takes it, SUMO does not
+    text = (NETS_DIR / "paper.net.xml").read_text()
+    broken = "\n".join(ln for ln in text.splitlines() if '<junction id="start"' not in ln)
+    net = tmp_path / "broken.net.xml"
+    net.write_text(broken)
+    bad = run_one(spec(network=str(net)))
+    assert bad.result.status == "error"
+    assert "SUMO failed to start" in bad.result.error
+    assert "Unknown from-node 'start' for edge 'road'" in bad.result.error
+    assert run_one(spec()).result.status == "ok"
 
 
 def test_same_seed_same_row_different_seed_different_traffic():
