@@ -36,6 +36,21 @@ in flight finish (up to ``drain_timeout_s``) and the job goes back to
 
 After every job (whatever its end) ``summary.csv`` and ``comparison.csv`` are
 written from ``runs.csv`` when it holds at least one row.
+
+Faults
+------
+No exception of the store or the batch ends a runner thread. A job whose batch
+raised ends ``failed`` with the cause; a full, read-only or forbidden file
+system is named as such (``disk full: DATA/jobs/<id>/runs.csv``, see
+:func:`api.datadir.describe_fault`) and becomes the runner's
+:attr:`JobRunner.fault`: while it is set the runner claims no job, ``/readyz``
+answers 503 with it, and each look (:meth:`JobRunner.check_fault`, every
+``poll_interval_s`` and on each ``/readyz``) writes a probe file in the data
+dir and a row in the store; when both succeed the fault is cleared and the
+queue is served again. A job whose end could not be written is written again
+once the store takes writes (until then it stays ``running``; a restart
+requeues it). ``POST /v1/jobs/{id}/resume`` puts a ``failed`` or ``cancelled``
+job back in the queue; it goes on from the rows it kept.
 """
 
 from __future__ import annotations
@@ -44,13 +59,16 @@ import contextlib
 import logging
 import math
 import os
+import sqlite3
 import threading
 import time
+import uuid
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from api.core.config import Settings
+from api.datadir import describe_fault
 from api.store import JobRecord, JobStore
 from espp_traffic.batch.sink import read_runs
 from espp_traffic.batch.spec import BatchSpec, parse_spec
@@ -60,6 +78,9 @@ log = logging.getLogger("espp_traffic.api")
 RunBatch = Callable[..., Any]
 #: seconds between two progress writes to the store (the last one is always written)
 PROGRESS_EVERY_S = 0.1
+#: bytes the fault probe writes (and removes) in the data dir
+PROBE_BYTES = 65_536
+PROBE_FILE = ".write-probe"
 
 
 def count_runs(spec: BatchSpec) -> int:
@@ -124,6 +145,10 @@ class JobRunner:
         self._wake = threading.Event()
         self._threads: list[threading.Thread] = []
         self.resumed: list[str] = []
+        #: this runner's id, recorded in the store with each job it claims
+        self.id = f"{os.getpid()}-{uuid.uuid4().hex[:8]}"
+        self._fault: str | None = None
+        self._fault_lock = threading.Lock()
 
     # ------------------------------------------------------------------ control
 
@@ -173,6 +198,63 @@ class JobRunner:
             and all(t.is_alive() for t in self._threads)
         )
 
+    # ------------------------------------------------------------------ faults
+
+    @property
+    def fault(self) -> str | None:
+        """The file-system condition that keeps the runner from working (``None``: none)."""
+        return self._fault
+
+    def _set_fault(self, exc: BaseException, path: Path | None = None) -> str | None:
+        """Record ``exc`` as the runner's fault when it is a file-system one; return it."""
+        if path is None or isinstance(exc, sqlite3.Error):
+            path = self.store.path  # SQLite's errors name no file
+        said = describe_fault(exc, path)
+        if said is not None:
+            with self._fault_lock:
+                if self._fault != said:
+                    log.error("job runner: %s; no job is started until it clears", said)
+                self._fault = said
+        return said
+
+    def probe(self) -> None:
+        """Write (and remove) a probe file in the data dir and a row in the store.
+
+        Raises the ``OSError`` or ``sqlite3.Error`` of a write that fails.
+        """
+        target = self.settings.data_dir / PROBE_FILE
+        try:
+            with target.open("wb") as fh:
+                fh.write(b"\0" * PROBE_BYTES)
+                fh.flush()
+                os.fsync(fh.fileno())
+        except OSError as exc:
+            if exc.filename is None:
+                exc.filename = str(target)
+            raise
+        finally:
+            with contextlib.suppress(OSError):
+                target.unlink()
+        self.store.probe_write()
+
+    def check_fault(self) -> str | None:
+        """Look again at the recorded fault: cleared (and the runner woken) when the
+        probe succeeds. Returns the fault that remains."""
+        if self._fault is None:
+            return None
+        try:
+            self.probe()
+        except Exception as exc:
+            if self._set_fault(exc) is None:
+                log.exception("job runner: the fault probe failed")
+            return self._fault
+        with self._fault_lock:
+            if self._fault is not None:
+                log.info("job runner: %s has cleared; serving the queue again", self._fault)
+            self._fault = None
+        self._wake.set()
+        return None
+
     # ------------------------------------------------------------------ work
 
     def _lower_priority(self) -> None:
@@ -189,17 +271,22 @@ class JobRunner:
     def _loop(self) -> None:
         self._lower_priority()
         while not self._stopping.is_set():
-            try:
-                job = self.store.claim_next()
-            except Exception:  # a locked or broken database: try again later
-                log.exception("could not claim a job")
-                job = None
+            job = None
+            if self.check_fault() is None:
+                try:
+                    job = self.store.claim_next(self.id)
+                except Exception as exc:  # a locked, full or broken database: try again later
+                    if self._set_fault(exc) is None:
+                        log.exception("could not claim a job")
             if job is None:
                 self._wake.wait(self.settings.poll_interval_s)
                 self._wake.clear()
                 continue
             self._wake.set()  # another thread may take the next queued job
-            self.run_job(job)
+            try:
+                self.run_job(job)
+            except Exception:  # never end the thread: the job is left for a restart
+                log.exception("job %s: the job runner failed", job.id)
 
     def run_job(self, job: JobRecord) -> str:
         """Run one claimed job to its end; return the status it was left in."""
@@ -216,7 +303,7 @@ class JobRunner:
             nonlocal timed_out
             if elapsed() > limit_s:
                 timed_out = True
-            return self._stopping.is_set() or timed_out or self.store.cancel_requested(job.id)
+            return self._stopping.is_set() or timed_out or self._cancel_requested(job.id)
 
         def progress(p: Any) -> None:
             nonlocal last_write
@@ -261,10 +348,10 @@ class JobRunner:
             )
         except Exception as exc:
             log.exception("job %s failed", job.id)
-            error = f"{type(exc).__name__}: {exc}"[:2000]
+            error = (self._set_fault(exc, out) or f"{type(exc).__name__}: {exc}")[:2000]
         try:
             done, failed = count_rows(out) if out.is_dir() else (0, 0)
-        except ValueError as exc:  # runs.csv became unreadable: the job cannot be counted
+        except (ValueError, OSError) as exc:  # runs.csv unreadable: the job cannot be counted
             done, failed = 0, 0
             error = error or f"{type(exc).__name__}: {exc}"[:2000]
         total = job.runs_total
@@ -274,7 +361,7 @@ class JobRunner:
             status = "failed"
         elif done >= total:
             status = "succeeded"
-        elif self.store.cancel_requested(job.id):
+        elif self._cancel_requested(job.id):
             status = "cancelled"
         elif self._stopping.is_set():
             status = "queued"  # drained: resumed by the next start
@@ -283,12 +370,40 @@ class JobRunner:
             error = f"the batch ended with {done} of {total} runs"
         if done:
             self._write_statistics(out)
-        self.store.update_progress(
-            job.id, done=done, failed=failed, rate_per_s=None, eta_s=None, elapsed_s=elapsed()
-        )
-        self.store.finish(job.id, status, error=error, elapsed_s=elapsed())
+        end = elapsed()
+
+        def write_end() -> None:
+            self.store.update_progress(
+                job.id, done=done, failed=failed, rate_per_s=None, eta_s=None, elapsed_s=end
+            )
+            self.store.finish(job.id, status, error=error, elapsed_s=end, runner=job.runner)
+
+        if not self._write_end(job.id, write_end):
+            return "running"
         log.info("job %s: %s (%d/%d runs, %d failed)", job.id, status, done, total, failed)
         return status
+
+    def _cancel_requested(self, job_id: str) -> bool:
+        try:
+            return self.store.cancel_requested(job_id)
+        except Exception as exc:
+            self._set_fault(exc)
+            return False
+
+    def _write_end(self, job_id: str, write: Callable[[], None]) -> bool:
+        """``write()`` the end of a job, again every ``poll_interval_s`` while the
+        store refuses it; ``False`` when the runner stops first (the job stays
+        ``running``, and the next start requeues it)."""
+        while True:
+            try:
+                write()
+                return True
+            except Exception as exc:
+                if self._set_fault(exc) is None:
+                    log.exception("job %s: could not write its end", job_id)
+            if self._stopping.wait(self.settings.poll_interval_s):
+                log.warning("job %s: its end is not written; the next start resumes it", job_id)
+                return False
 
     @staticmethod
     def _write_statistics(out: Path) -> None:

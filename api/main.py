@@ -2,7 +2,9 @@
 
 ``create_app(settings)`` builds the FastAPI app; nothing (settings, the job
 store, the runner threads, the trace process pool) exists before its lifespan
-starts. On start-up the store is opened (SQLite, WAL) and the job runner
+starts. On start-up the data dir's server lock is taken (one server per data
+dir: a second one refuses to start, naming the holder's PID; see
+:mod:`api.datadir`), the store is opened (SQLite, WAL) and the job runner
 started (it resumes jobs a crash left ``running``); on shutdown (SIGTERM or
 Ctrl-C) the server stops accepting connections, the event streams end, the
 runner submits no more runs and waits for those in flight (up to
@@ -18,16 +20,19 @@ import logging
 import multiprocessing
 import os
 import signal
+import sqlite3
+import sys
 import threading
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 from typing import Annotated, Any
 
-from fastapi import Depends, FastAPI
+from fastapi import Depends, FastAPI, Request
 from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import HTMLResponse, JSONResponse
 
 from api.core.config import Settings
+from api.datadir import DataDirBusy, DataDirLock, DataDirUnusable, describe_fault, lock_data_dir
 from api.deps import require_token
 from api.jobs import JobRunner, RunBatch
 from api.routes import health, jobs
@@ -111,7 +116,68 @@ def _renice(increment: int) -> None:
             os.nice(increment)
 
 
-def create_app(settings: Settings | None = None, *, run_batch: RunBatch | None = None) -> FastAPI:
+#: exit codes of ``espp-traffic serve`` refusing to start
+EXIT_DATA_DIR_UNUSABLE = 3
+EXIT_DATA_DIR_BUSY = 4
+
+
+def open_data_dir(
+    settings: Settings, lock: DataDirLock | None = None
+) -> tuple[DataDirLock, JobStore]:
+    """Take the data dir's lock (unless ``lock`` holds it), create its folders and open
+    the job store.
+
+    Raises
+    ------
+    DataDirBusy
+        Another server holds the data dir (its PID is named).
+    DataDirUnusable
+        The data dir cannot be written (read-only, permissions, full): named.
+    """
+    lock = lock if lock is not None and lock.held else lock_data_dir(settings.data_dir)
+    try:
+        for folder in (settings.jobs_dir, settings.cache_dir):
+            try:
+                folder.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise DataDirUnusable(
+                    f"data dir {settings.data_dir}: {describe_fault(exc) or exc}"
+                ) from exc
+        try:
+            store = JobStore(settings.db_path)
+        except sqlite3.Error as exc:
+            said = describe_fault(exc, settings.db_path) or f"{settings.db_path}: {exc}"
+            raise DataDirUnusable(f"data dir {settings.data_dir}: {said}") from exc
+    except BaseException:
+        lock.release()
+        raise
+    if settings.network_dir is not None:  # the worker processes inherit it
+        from espp_traffic.sim.network import NETWORK_DIR_ENV
+
+        os.environ[NETWORK_DIR_ENV] = str(settings.network_dir)
+    return lock, store
+
+
+async def _fault_response(request: Request, exc: Exception) -> JSONResponse:
+    """503 naming a full, read-only or forbidden file system; 500 for anything else."""
+    settings: Settings = request.app.state.settings
+    said = describe_fault(exc, settings.db_path if isinstance(exc, sqlite3.Error) else None)
+    if said is None:
+        log.error("unhandled error on %s", request.url.path, exc_info=exc)
+        return JSONResponse({"detail": "internal error"}, status_code=500)
+    return JSONResponse(
+        {"detail": f"the service cannot write its data: {said}"},
+        status_code=503,
+        headers={"Retry-After": "30"},
+    )
+
+
+def create_app(
+    settings: Settings | None = None,
+    *,
+    run_batch: RunBatch | None = None,
+    data_lock: DataDirLock | None = None,
+) -> FastAPI:
     """Build the service.
 
     Parameters
@@ -121,15 +187,16 @@ def create_app(settings: Settings | None = None, *, run_batch: RunBatch | None =
     run_batch
         The batch runner the job runner calls (default
         :func:`espp_traffic.batch.run_batch`).
+    data_lock
+        The data dir's lock when the caller took it already (``serve``); else
+        the lifespan takes it.
     """
     settings = settings if settings is not None else Settings()
     draining = threading.Event()
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        settings.jobs_dir.mkdir(parents=True, exist_ok=True)
-        settings.cache_dir.mkdir(parents=True, exist_ok=True)
-        store = JobStore(settings.db_path)
+        lock, store = open_data_dir(settings, data_lock)
         runner = JobRunner(settings, store, run_batch)
         pool: list[concurrent.futures.ProcessPoolExecutor] = []
         pool_lock = threading.Lock()
@@ -160,6 +227,7 @@ def create_app(settings: Settings | None = None, *, run_batch: RunBatch | None =
             for p in pool:
                 p.shutdown(wait=False, cancel_futures=True)
             store.close()
+            lock.release()
 
     app = FastAPI(
         title="espp-traffic job service",
@@ -183,6 +251,8 @@ def create_app(settings: Settings | None = None, *, run_batch: RunBatch | None =
     def docs() -> HTMLResponse:
         return get_swagger_ui_html(openapi_url="/openapi.json", title=app.title)
 
+    app.add_exception_handler(sqlite3.Error, _fault_response)
+    app.add_exception_handler(OSError, _fault_response)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     return app
 
@@ -209,10 +279,16 @@ def _server_class() -> type:
 
 
 def serve(settings: Settings) -> None:
-    """Run the service with uvicorn until SIGTERM or SIGINT (then drain and return)."""
+    """Run the service with uvicorn until SIGTERM or SIGINT (then drain and return).
+
+    The data dir's lock is taken first: :class:`DataDirBusy` or
+    :class:`DataDirUnusable` before anything listens.
+    """
     import uvicorn
 
-    app = create_app(settings)
+    lock, store = open_data_dir(settings)  # every start-up check before anything listens
+    store.close()
+    app = create_app(settings, data_lock=lock)
 
     def on_exit() -> None:
         app.state.draining.set()
@@ -246,5 +322,12 @@ def cli_serve(args: argparse.Namespace) -> int:
     logging.basicConfig(
         level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s"
     )
-    serve(Settings(**overrides))
+    try:
+        serve(Settings(**overrides))
+    except DataDirBusy as exc:
+        print(f"espp-traffic serve: error: {exc}", file=sys.stderr)
+        return EXIT_DATA_DIR_BUSY
+    except DataDirUnusable as exc:
+        print(f"espp-traffic serve: error: {exc}", file=sys.stderr)
+        return EXIT_DATA_DIR_UNUSABLE
     return 0

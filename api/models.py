@@ -151,3 +151,8 @@ class Readiness(BaseModel):
     status: Literal["ready", "not ready"]
     store: bool
     job_runner: bool
+    condition: str | None = Field(
+        None,
+        description="what keeps the job runner from working (for example "
+        "'disk full: DATA/jobs/<id>/runs.csv'); null when nothing does",
+    )

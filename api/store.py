@@ -9,6 +9,11 @@ not shared between threads); WAL lets readers go on while the job runner
 writes; ``busy_timeout`` makes a writer wait instead of failing. Writes that
 must not race (claiming a job, idempotent insertion) run in ``BEGIN
 IMMEDIATE`` transactions.
+
+Ownership: a claim records the claiming runner's id in the job's ``runner``
+column inside that transaction, and a runner's end-of-job write changes the
+job only while that column still names it; together with the data dir's
+server lock (:mod:`api.datadir`) no job is run by two runners.
 """
 
 from __future__ import annotations
@@ -53,10 +58,14 @@ CREATE TABLE IF NOT EXISTS jobs (
     elapsed_s REAL NOT NULL DEFAULT 0,
     attempts INTEGER NOT NULL DEFAULT 0,
     cancel_requested INTEGER NOT NULL DEFAULT 0,
-    error TEXT
+    error TEXT,
+    runner TEXT
 );
 CREATE INDEX IF NOT EXISTS jobs_status ON jobs (status, seq);
+CREATE TABLE IF NOT EXISTS probe (k INTEGER PRIMARY KEY, at TEXT NOT NULL);
 """
+#: the states a job can be resumed from (``POST /v1/jobs/{id}/resume``)
+RESUMABLE: frozenset[JobStatus] = frozenset({"failed", "cancelled"})
 
 
 def utc_now() -> str:
@@ -87,6 +96,7 @@ class JobRecord:
     attempts: int
     cancel_requested: bool
     error: str | None
+    runner: str | None = None
 
     @property
     def terminal(self) -> bool:
@@ -131,7 +141,11 @@ class JobStore:
         self._local = threading.local()
         self._all: list[sqlite3.Connection] = []
         self._lock = threading.Lock()
-        self._con().executescript(_SCHEMA)
+        con = self._con()
+        con.executescript(_SCHEMA)
+        columns = {r["name"] for r in con.execute("PRAGMA table_info(jobs)")}
+        if "runner" not in columns:  # a store written before job ownership
+            con.execute("ALTER TABLE jobs ADD COLUMN runner TEXT")
 
     # ------------------------------------------------------------------ connections
 
@@ -175,6 +189,11 @@ class JobStore:
             return self._con().execute("SELECT count(*) FROM jobs").fetchone() is not None
         except sqlite3.Error:
             return False
+
+    def probe_write(self) -> None:
+        """Write one row (raises ``sqlite3.Error`` when the database cannot be written)."""
+        with self._tx() as con:
+            con.execute("INSERT OR REPLACE INTO probe (k, at) VALUES (1, ?)", (utc_now(),))
 
     def journal_mode(self) -> str:
         return str(self._con().execute("PRAGMA journal_mode").fetchone()[0])
@@ -254,10 +273,13 @@ class JobStore:
             row = con.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
         return JobRecord.from_row(row), True
 
-    def claim_next(self) -> JobRecord | None:
-        """Mark the oldest queued job ``running`` and return it (``None``: nothing queued).
+    def claim_next(self, runner: str = "") -> JobRecord | None:
+        """Mark the oldest queued job ``running`` for ``runner`` and return it
+        (``None``: nothing queued).
 
         Jobs that ran before (resumed after a restart or a drain) come first.
+        The claim is one ``BEGIN IMMEDIATE`` transaction that changes the job
+        only while it is still queued: two runners never claim the same job.
         """
         now = utc_now()
         with self._tx() as con:
@@ -267,20 +289,41 @@ class JobStore:
             ).fetchone()
             if row is None:
                 return None
-            con.execute(
+            claimed = con.execute(
                 "UPDATE jobs SET status = 'running', started_at = coalesce(started_at, ?),"
-                " updated_at = ?, attempts = attempts + 1 WHERE id = ?",
-                (now, now, row["id"]),
-            )
+                " updated_at = ?, attempts = attempts + 1, runner = ?"
+                " WHERE id = ? AND status = 'queued'",
+                (now, now, runner, row["id"]),
+            ).rowcount
+            if claimed != 1:
+                return None
             out = con.execute("SELECT * FROM jobs WHERE id = ?", (row["id"],)).fetchone()
         return JobRecord.from_row(out)
+
+    def resume(self, job_id: str) -> tuple[JobRecord | None, bool]:
+        """Put a ``failed`` or ``cancelled`` job back in the queue (its rows are kept).
+
+        Returns the job after, and whether it was requeued (``False``: it is in
+        another state, or there is no such job: ``(None, False)``).
+        """
+        now = utc_now()
+        with self._tx() as con:
+            changed = con.execute(
+                "UPDATE jobs SET status = 'queued', error = NULL, finished_at = NULL,"
+                " cancel_requested = 0, eta_s = NULL, rate_per_s = NULL, runner = NULL,"
+                " updated_at = ? WHERE id = ? AND status IN ('failed', 'cancelled')",
+                (now, job_id),
+            ).rowcount
+            row = con.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
+        return (JobRecord.from_row(row) if row is not None else None), changed == 1
 
     def requeue_running(self) -> list[str]:
         """Put every ``running`` job back in the queue (start-up after a crash)."""
         with self._tx() as con:
             ids = [r["id"] for r in con.execute("SELECT id FROM jobs WHERE status = 'running'")]
             con.execute(
-                "UPDATE jobs SET status = 'queued', updated_at = ? WHERE status = 'running'",
+                "UPDATE jobs SET status = 'queued', runner = NULL, updated_at = ?"
+                " WHERE status = 'running'",
                 (utc_now(),),
             )
         return ids
@@ -305,20 +348,32 @@ class JobStore:
             )
 
     def finish(
-        self, job_id: str, status: str, *, error: str | None = None, elapsed_s: float | None = None
-    ) -> None:
-        """Set a terminal status (or ``queued``: left resumable) with its time."""
+        self,
+        job_id: str,
+        status: str,
+        *,
+        error: str | None = None,
+        elapsed_s: float | None = None,
+        runner: str | None = None,
+    ) -> bool:
+        """Set a terminal status (or ``queued``: left resumable) with its time.
+
+        With ``runner``, only while the job is still that runner's (returns
+        whether the job was changed).
+        """
         if status not in JOB_STATUSES or status == "running":
             raise ValueError(f"status: {status!r}; allowed: queued or one of {sorted(TERMINAL)}")
         now = utc_now()
         finished = now if status in TERMINAL else None
         with self._tx() as con:
-            con.execute(
+            changed = con.execute(
                 "UPDATE jobs SET status = ?, error = ?, finished_at = ?, updated_at = ?,"
                 " eta_s = CASE WHEN ? IS NULL THEN eta_s ELSE NULL END,"
-                " elapsed_s = coalesce(?, elapsed_s) WHERE id = ?",
-                (status, error, finished, now, finished, elapsed_s, job_id),
-            )
+                " elapsed_s = coalesce(?, elapsed_s), runner = NULL"
+                " WHERE id = ? AND (? IS NULL OR runner = ?)",
+                (status, error, finished, now, finished, elapsed_s, job_id, runner, runner),
+            ).rowcount
+        return changed == 1
 
     def request_cancel(self, job_id: str) -> JobRecord | None:
         """Cancel a queued job at once; flag a running one. Returns the job after."""

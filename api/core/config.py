@@ -68,6 +68,12 @@ class Settings(BaseSettings):
     poll_interval_s: float = Field(
         1.0, gt=0.0, le=60.0, description="job runner: how often it looks for queued jobs"
     )
+    network_dir: Path | None = Field(
+        None,
+        description="a folder of networks requests may name besides the shipped ones: "
+        "'<name>.net.xml' is the network '<name>'; operator setting only (a request "
+        "names a network, never a file)",
+    )
 
     @field_validator("api_token")
     @classmethod
@@ -75,6 +81,13 @@ class Settings(BaseSettings):
         if token is not None and not token.get_secret_value().strip():
             return None  # ESPP_API_TOKEN="" means no token
         return token
+
+    def network_names(self) -> list[str]:
+        """The network names a request may use: the shipped ones, then ``network_dir``'s."""
+        from espp_traffic.sim.network import NETWORK_NAMES, network_dir_names
+
+        extra = network_dir_names(self.network_dir) if self.network_dir is not None else []
+        return [*NETWORK_NAMES, *(n for n in extra if n not in NETWORK_NAMES)]
 
     @property
     def jobs_dir(self) -> Path:

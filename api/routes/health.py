@@ -18,13 +18,19 @@ def healthz() -> Health:
 @router.get(
     "/readyz",
     response_model=Readiness,
-    summary="The job store answers and the job runner is alive",
+    summary="The job store answers, the job runner is alive, the data dir takes writes",
     dependencies=[Depends(require_token)],
     responses={503: {"model": Readiness, "description": "not ready"}},
 )
 def readyz(store: StoreDep, runner: RunnerDep, response: Response) -> Readiness:
     ok_store, ok_runner = store.ping(), runner.alive()
-    ready = ok_store and ok_runner
+    condition = runner.check_fault()  # a full or read-only data dir, until it clears
+    ready = ok_store and ok_runner and condition is None
     if not ready:
         response.status_code = status.HTTP_503_SERVICE_UNAVAILABLE
-    return Readiness(status="ready" if ready else "not ready", store=ok_store, job_runner=ok_runner)
+    return Readiness(
+        status="ready" if ready else "not ready",
+        store=ok_store,
+        job_runner=ok_runner,
+        condition=condition,
+    )

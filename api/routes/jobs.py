@@ -5,6 +5,11 @@ Submissions are validated by the batch layer's own schema
 allowed range, and come back as a 422 in FastAPI's usual shape
 (``{"detail": [{"loc": [...], "msg": ..., "type": ...}]}``).
 
+Networks: a request names a network by one of the names the server serves
+(the shipped ones and those of the operator's ``network_dir``), never by a
+file path: any other value of ``scenario.network`` (alone, in a list, or in a
+``choice`` distribution) is a 422 naming the field.
+
 Idempotency: a submission with an ``Idempotency-Key`` header whose key is
 already stored returns the stored job (200) when the spec is the same (same
 ``spec_hash``: a preset and the same spec written out count as the same), and
@@ -37,7 +42,7 @@ from api.deps import (
 )
 from api.jobs import count_runs
 from api.models import JobCreate, JobList, JobPublic, PresetRef
-from api.store import IdempotencyConflict, JobStatus, QueueFull
+from api.store import RESUMABLE, IdempotencyConflict, JobStatus, QueueFull
 from espp_traffic.batch.sink import COMPARISON_CSV, SUMMARY_CSV
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"], dependencies=[Depends(require_token)])
@@ -94,6 +99,35 @@ def _resolve_spec(body: dict[str, Any]) -> Any:
         raise _error_422([{"loc": ["body"], "msg": str(exc), "type": "value_error"}]) from None
 
 
+def _check_networks(spec: Any, allowed: list[str]) -> None:
+    """422 for each value of ``scenario.network`` that is not one of ``allowed``."""
+    from espp_traffic.batch.spec import Choice
+
+    entry = spec.scenario.get("network")
+    if entry is None:
+        return
+    if isinstance(entry, Choice):
+        values: list[tuple[list[Any], Any]] = [
+            (["values", i], v) for i, v in enumerate(entry.values)
+        ]
+    elif isinstance(entry, list):
+        values = [([i], v) for i, v in enumerate(entry)]
+    else:
+        values = [([], entry)]
+    errors = [
+        {
+            "loc": ["body", "scenario", "network", *where],
+            "msg": f"{value!r} is not a network this server serves; allowed: "
+            f"{', '.join(allowed)} (a request names a network, never a file)",
+            "type": "value_error",
+        }
+        for where, value in values
+        if not isinstance(value, str) or value not in allowed
+    ]
+    if errors:
+        raise _error_422(errors)
+
+
 @router.post(
     "",
     status_code=status.HTTP_202_ACCEPTED,
@@ -123,6 +157,7 @@ def create_job(
     from espp_traffic.batch.spec import canonical_json, spec_hash
 
     spec = _resolve_spec(body.model_dump())
+    _check_networks(spec, settings.network_names())
     n_runs = count_runs(spec)
     if n_runs > settings.max_runs_per_job:
         raise _error_422(
@@ -371,6 +406,30 @@ def cancel_job(job: JobDep, store: StoreDep) -> JobPublic:
     after = store.request_cancel(job.id)
     if after is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"no job with id {job.id}")
+    return JobPublic.from_record(after, detail=True)
+
+
+@router.post(
+    "/{job_id}/resume",
+    response_model=JobPublic,
+    status_code=status.HTTP_202_ACCEPTED,
+    summary="Resume a failed or cancelled job from the runs it kept",
+    responses={
+        404: {"description": "no such job"},
+        409: {"description": "the job is queued, running or succeeded (not resumable)"},
+    },
+)
+def resume_job(job: JobDep, store: StoreDep, runner: RunnerDep) -> JobPublic:
+    after, requeued = store.resume(job.id)
+    if after is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"no job with id {job.id}")
+    if not requeued:
+        raise HTTPException(
+            status.HTTP_409_CONFLICT,
+            detail=f"job {job.id} is {after.status}; only a job that is "
+            f"{' or '.join(sorted(RESUMABLE))} can be resumed",
+        )
+    runner.wake()
     return JobPublic.from_record(after, detail=True)
 
 

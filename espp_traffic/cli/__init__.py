@@ -6,11 +6,18 @@ and prints what it returns; the library modules never print. A handler
 imports that layer only when its sub-command runs, so ``espp-traffic --help``
 never loads SUMO, the web framework or the dashboards. Choices in the help come
 from the registries (planners, vehicle classes, networks, cut-in generators).
+
+Exit codes: 0 done; 1 the command's own failure (a replay that differs, ...);
+2 bad input (one ``error:`` line naming the field); 3 the file system refused
+a write or a read (full disk, read-only, permission denied): one ``error:``
+line naming the path; 4 ``serve`` only: another server holds the data dir;
+130 interrupted.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import sys
 from collections.abc import Sequence
 
@@ -25,6 +32,17 @@ from espp_traffic.cli import (
     serve,
     vehicle_report,
 )
+
+#: exit code of a write or read the file system refused
+EXIT_FILE_SYSTEM = 3
+#: errno -> what the ``error:`` line calls it
+_FILE_SYSTEM_ERRORS = {
+    errno.ENOSPC: "disk full",
+    errno.EDQUOT: "disk full (quota)",
+    errno.EROFS: "read-only file system",
+    errno.EACCES: "permission denied",
+    errno.EPERM: "permission denied",
+}
 
 #: The sub-commands in the order ``--help`` lists them.
 COMMANDS = (vehicle_report, scene, paper_table, run, batch, replay, serve, dashboard)
@@ -49,3 +67,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:  # bad input: say what and where, no traceback
         print(f"espp-traffic {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # a full disk, a read-only or forbidden path: name it
+        kind = _FILE_SYSTEM_ERRORS.get(exc.errno or 0)
+        if kind is None:
+            raise
+        where = exc.filename if exc.filename is not None else "(no file named)"
+        print(f"espp-traffic {args.command}: error: {kind}: {where}", file=sys.stderr)
+        return EXIT_FILE_SYSTEM

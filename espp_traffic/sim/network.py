@@ -184,6 +184,18 @@ def cache_dir() -> Path:
     return Path(env) if env else Path(tempfile.gettempdir()) / "espp-traffic-nets"
 
 
+#: a network name (a file name without ``.net.xml``; no path)
+NETWORK_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
+#: environment variable naming an extra folder of named networks (``<name>.net.xml``)
+NETWORK_DIR_ENV = "ESPP_TRAFFIC_NETWORK_DIR"
+
+
+def network_dir_names(folder: str | Path) -> list[str]:
+    """The network names of a folder: each ``<name>.net.xml`` whose name is a valid one."""
+    names = (p.name[: -len(".net.xml")] for p in Path(folder).glob("*.net.xml"))
+    return sorted(n for n in names if NETWORK_NAME_RE.match(n))
+
+
 def network_path(name_or_path: str | Path, shoulder_width_m: float | None = None) -> Path:
     """The network file for a name (or a path) and an optional shoulder width.
 
@@ -191,8 +203,18 @@ def network_path(name_or_path: str | Path, shoulder_width_m: float | None = None
     own is then a ``ValueError``). For a name, the committed file serves when
     the width is None or equals its shoulder width; any other width is built
     once into :func:`cache_dir` (keyed by name, width and the sources' hash).
+    A name that is not shipped is looked up as ``<name>.net.xml`` in the folder
+    ``$ESPP_TRAFFIC_NETWORK_DIR`` names (the service's ``network_dir``).
     """
     p = Path(name_or_path)
+    extra = os.environ.get(NETWORK_DIR_ENV)
+    if (
+        extra
+        and str(name_or_path) not in NETWORK_NAMES
+        and NETWORK_NAME_RE.match(str(name_or_path))
+        and (Path(extra) / f"{name_or_path}.net.xml").is_file()
+    ):
+        p = Path(extra) / f"{name_or_path}.net.xml"
     if p.suffix == ".xml" or p.is_file():
         if not p.is_file():
             raise ValueError(f"network: file not found: {p}")

@@ -336,7 +336,12 @@ def test_token(slow_server: Server) -> None:
     with slow_server.client(TOKEN) as c:
         ready = c.get("/readyz")
         assert ready.status_code == 200
-        assert ready.json() == {"status": "ready", "store": True, "job_runner": True}
+        assert ready.json() == {
+            "status": "ready",
+            "store": True,
+            "job_runner": True,
+            "condition": None,
+        }
 
 
 def test_limits(slow_server: Server) -> None:

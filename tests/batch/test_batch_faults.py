@@ -11,6 +11,8 @@ import errno
 import json
 import logging
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -205,3 +207,23 @@ def test_a_full_disk_loses_no_row_and_names_the_file(tmp_path: Path) -> None:
         assert (out / "runs.csv").read_bytes().startswith(complete)
         assert comparable_rows(out) == reference
         write_statistics(out)
+
+
+def test_the_cli_names_the_full_disk_in_one_error_line_and_exits_3(tmp_path: Path) -> None:
+    spec_path = tmp_path / "spec.json"
+    spec_path.write_text(json.dumps(SPEC.model_dump(mode="json")))
+    with small_tmpfs(tmp_path / "mnt", 256) as mnt:
+        fill(mnt)
+        out = mnt / "out"
+        cli = [sys.executable, "-m", "espp_traffic.cli", "batch", str(spec_path)]
+        done = subprocess.run(
+            [*cli, "--out", str(out), "--workers", "1", "--quiet"],
+            cwd=REPO,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+    assert done.returncode == 3, done.stderr
+    assert done.stderr.splitlines() == [
+        f"espp-traffic batch: error: disk full: {out / 'manifest.json'}"
+    ]
