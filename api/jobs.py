@@ -70,7 +70,7 @@ from typing import Any
 from api.core.config import Settings
 from api.datadir import describe_fault
 from api.store import JobRecord, JobStore
-from espp_traffic.batch.sink import read_runs
+from espp_traffic.batch.sink import read_runs, repair_runs
 from espp_traffic.batch.spec import BatchSpec, parse_spec
 
 log = logging.getLogger("espp_traffic.api")
@@ -332,6 +332,7 @@ class JobRunner:
         try:
             spec = parse_spec(job.spec, f"job {job.id}")
             out.mkdir(parents=True, exist_ok=True)
+            repair_runs(out)  # a resumed job: torn or invalid rows are dropped and rerun
             done0, failed_before = count_rows(out)
             self.store.update_progress(
                 job.id, done=done0, failed=failed_before, elapsed_s=job.elapsed_s

@@ -389,14 +389,14 @@ def repair_runs(out_dir: Path) -> list[DroppedRow]:
     lines = _records(text)
     if not lines:
         return []
+    if not lines[0].endswith("\n"):  # killed while writing the header: no runs yet
+        write_atomic(path, b"")
+        return []
     header = next(csv.reader(io.StringIO(lines[0])), [])
     if header not in (runs_columns(), file_columns()):
         raise ValueError(
             f"out: {path} has other columns than this version writes (see docs/results-schema.md)"
         )
-    if not lines[0].endswith("\n"):  # killed while writing the header: no runs yet
-        write_atomic(path, b"")
-        return []
     types_ = column_types()
     kept = [lines[0]]
     dropped: list[DroppedRow] = []

@@ -244,3 +244,25 @@ def test_runner_cancel_and_drain_then_resume(tmp_path: Path) -> None:
     other = _submit(store, _spec(name="d", scenario={"ego_speed_mps": [20.0, 30.0]}))
     assert runner.run_job(other) == "succeeded"
     assert count_rows(job_dir(s, other.id)) == (4, 0)
+
+
+def test_a_resumed_job_with_a_row_torn_in_the_middle_reruns_it(tmp_path: Path) -> None:
+    from espp_traffic.batch import run_batch
+
+    runner, store, s = _runner(tmp_path, run_batch, workers=1, run_fn="api_fakes:quick_run")
+    job = _submit(store, _spec(scenario={"ego_speed_mps": [20.0, 25.0, 30.0]}))
+    assert runner.run_job(job) == "succeeded"
+    runs = s.jobs_dir / job.id / "runs.csv"
+    lines = runs.read_text().splitlines(keepends=True)
+    victim = lines[2].split(",")[0]
+    lines[2] = lines[2][:40] + "\n"  # torn in the middle of the file
+    runs.write_text("".join(lines))
+    store.finish(job.id, "failed", error="torn by hand")
+    after, requeued = store.resume(job.id)
+    assert requeued and after is not None and after.status == "queued"
+    job = store.claim_next()
+    assert job is not None
+    assert runner.run_job(job) == "succeeded"
+    ids = [r.split(",")[0] for r in runs.read_text().splitlines()[1:]]
+    assert sorted(ids) == sorted({*ids}) and len(ids) == 6 and ids[-1] == victim
+    assert store.get(job.id).runs_done == 6  # type: ignore[union-attr]
