@@ -49,7 +49,8 @@ SOURCES = (
 
 
 def _wall_clock(column: str) -> bool:
-    return column == "wall_s" or column.startswith("planner_step_")
+    # runs.csv's record check covers the wall-clock cells of its line too
+    return column in ("wall_s", "record_crc32") or column.startswith("planner_step_")
 
 
 def test_every_package_of_the_source_tree_is_listed_in_pyproject() -> None:

@@ -266,3 +266,28 @@ def test_a_resumed_job_with_a_row_torn_in_the_middle_reruns_it(tmp_path: Path) -
     ids = [r.split(",")[0] for r in runs.read_text().splitlines()[1:]]
     assert sorted(ids) == sorted({*ids}) and len(ids) == 6 and ids[-1] == victim
     assert store.get(job.id).runs_done == 6  # type: ignore[union-attr]
+
+
+def test_resume_takes_a_failed_or_cancelled_job_and_nothing_else(tmp_path: Path) -> None:
+    store = JobStore(tmp_path / "jobs.sqlite")
+    ids = {}
+    for name in ("queued", "running", "succeeded", "failed", "cancelled"):
+        job, _ = store.create(name=name, spec={}, spec_hash=name, runs_total=1)
+        ids[name] = job.id
+    # four claims take the four oldest jobs (queued ... failed) in order; then each
+    # one is given its state ("cancelled" is still queued: its cancel ends it at once)
+    claimed = [store.claim_next("r") for _ in range(4)]
+    assert [j.id for j in claimed if j is not None] == list(ids.values())[:4]
+    store.finish(ids["succeeded"], "succeeded", runner="r")
+    store.finish(ids["failed"], "failed", error="disk full: x", runner="r")
+    store.request_cancel(ids["cancelled"])
+    store.finish(ids["cancelled"], "cancelled", runner="r")
+    store.finish(ids["queued"], "queued", runner="r")
+    for name in ("queued", "running", "succeeded"):
+        after, requeued = store.resume(ids[name])
+        assert not requeued and after is not None and after.status == name
+    for name in ("failed", "cancelled"):
+        after, requeued = store.resume(ids[name])
+        assert requeued and after is not None and after.status == "queued"
+        assert after.error is None and not after.cancel_requested and after.finished_at is None
+    assert store.resume("0" * 32) == (None, False)
