@@ -56,6 +56,7 @@ job back in the queue; it goes on from the rows it kept.
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import math
 import os
@@ -285,8 +286,15 @@ class JobRunner:
             self._wake.set()  # another thread may take the next queued job
             try:
                 self.run_job(job)
-            except Exception:  # never end the thread: the job is left for a restart
+            except Exception as exc:  # never end the thread; the job ends failed, with why
                 log.exception("job %s: the job runner failed", job.id)
+                said = f"the job runner failed: {type(exc).__name__}: {exc}"[:2000]
+                self._write_end(
+                    job.id,
+                    functools.partial(
+                        self.store.finish, job.id, "failed", error=said, runner=job.runner
+                    ),
+                )
 
     def run_job(self, job: JobRecord) -> str:
         """Run one claimed job to its end; return the status it was left in."""
@@ -391,7 +399,7 @@ class JobRunner:
             self._set_fault(exc)
             return False
 
-    def _write_end(self, job_id: str, write: Callable[[], None]) -> bool:
+    def _write_end(self, job_id: str, write: Callable[[], object]) -> bool:
         """``write()`` the end of a job, again every ``poll_interval_s`` while the
         store refuses it; ``False`` when the runner stops first (the job stays
         ``running``, and the next start requeues it)."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -291,3 +292,26 @@ def test_resume_takes_a_failed_or_cancelled_job_and_nothing_else(tmp_path: Path)
         assert requeued and after is not None and after.status == "queued"
         assert after.error is None and not after.cancel_requested and after.finished_at is None
     assert store.resume("0" * 32) == (None, False)
+
+
+def test_a_runner_thread_outlives_any_exception_and_fails_the_job_with_it(
+    tmp_path: Path,
+) -> None:
+    runner, store, _ = _runner(tmp_path, FakeBatch(), poll_interval_s=0.05)
+    job, _ = store.create(name="x", spec={}, spec_hash="x", runs_total=1)
+
+    def broken(claimed: Any) -> str:
+        raise RuntimeError("the store answered nonsense")
+
+    runner.run_job = broken  # type: ignore[method-assign]
+    runner.start()
+    try:
+        wait = time.monotonic() + 30
+        while (store.get(job.id).status != "failed") and time.monotonic() < wait:  # type: ignore[union-attr]
+            time.sleep(0.05)
+        after = store.get(job.id)
+        assert after is not None and after.status == "failed"
+        assert after.error == "the job runner failed: RuntimeError: the store answered nonsense"
+        assert runner.alive()
+    finally:
+        runner.stop(5)
