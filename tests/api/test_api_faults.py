@@ -255,14 +255,38 @@ def test_a_read_only_data_dir_is_named_as_such_at_start(tmp_path: Path) -> None:
         )
         if remount.returncode != 0:
             pytest.fail(f"cannot remount the tmpfs read-only: {remount.stderr.strip()}")
-        for data in (mnt / "data", mnt / "new"):
+        expected = {
+            mnt / "data": f" ({mnt / 'data' / 'server.lock'})",  # there: its lock file
+            mnt / "new": "",  # to be made: the data dir itself
+        }
+        for data, where in expected.items():
             done = subprocess.run(
                 serve_cmd(data), cwd=REPO, capture_output=True, text=True, timeout=120
             )
             assert done.returncode == 3, done.stderr
             lines = [ln for ln in done.stderr.splitlines() if "error:" in ln]
             assert lines == [
-                f"espp-traffic serve: error: data dir {data} is on a read-only "
-                f"file system" + lines[0].split("file system", 1)[1]
+                f"espp-traffic serve: error: data dir {data} is on a read-only file system{where}"
             ]
             assert "Traceback" not in done.stderr
+
+
+def test_a_data_dir_without_write_permission_is_named_at_start(tmp_path: Path) -> None:
+    data = tmp_path / "data"
+    data.mkdir()
+    # immutable: not even root may create a file in it (EPERM)
+    made = subprocess.run(["chattr", "+i", str(data)], capture_output=True, text=True)
+    if made.returncode != 0:
+        pytest.fail(f"cannot make a folder immutable for the permission test: {made.stderr}")
+    try:
+        done = subprocess.run(
+            serve_cmd(data), cwd=REPO, capture_output=True, text=True, timeout=120
+        )
+    finally:
+        subprocess.run(["chattr", "-i", str(data)], check=False)
+    assert done.returncode == 3, done.stderr
+    lines = [ln for ln in done.stderr.splitlines() if "error:" in ln]
+    assert lines == [
+        f"espp-traffic serve: error: data dir {data} cannot be written (permission denied) "
+        f"({data / 'server.lock'})"
+    ]

@@ -227,3 +227,30 @@ def test_the_cli_names_the_full_disk_in_one_error_line_and_exits_3(tmp_path: Pat
     assert done.stderr.splitlines() == [
         f"espp-traffic batch: error: disk full: {out / 'manifest.json'}"
     ]
+
+
+def test_the_cli_names_a_refused_permission_in_one_error_line_and_exits_3(
+    tmp_path: Path,
+) -> None:
+    spec_path = tmp_path / "spec.json"
+    spec_path.write_text(json.dumps(SPEC.model_dump(mode="json")))
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    # immutable: not even root may create a file in it (EPERM)
+    made = subprocess.run(["chattr", "+i", str(locked)], capture_output=True, text=True)
+    if made.returncode != 0:
+        pytest.fail(f"cannot make a folder immutable for the permission test: {made.stderr}")
+    try:
+        out = locked / "out"
+        cli = [sys.executable, "-m", "espp_traffic.cli", "batch", str(spec_path)]
+        done = subprocess.run(
+            [*cli, "--out", str(out), "--workers", "1", "--quiet"],
+            cwd=REPO,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+    finally:
+        subprocess.run(["chattr", "-i", str(locked)], check=False)
+    assert done.returncode == 3, done.stderr
+    assert done.stderr.splitlines() == [f"espp-traffic batch: error: permission denied: {out}"]
