@@ -40,6 +40,7 @@ from espp_traffic.batch.sink import (
     RUNS_CSV,
     SUMMARY_CSV,
     read_runs,
+    write_atomic,
 )
 from espp_traffic.batch.spec import (
     PLANNER_PARAM_DOMAIN,
@@ -355,6 +356,7 @@ def write_statistics(out_dir: str | Path) -> tuple[Path, Path]:
     out = Path(out_dir)
     summary, comparison = compute_statistics(out)
     summary_path, comparison_path = out / SUMMARY_CSV, out / COMPARISON_CSV
-    summary.to_csv(summary_path, index=False, na_rep="")
-    comparison.to_csv(comparison_path, index=False, na_rep="")
+    # whole files or none (a full disk leaves the previous tables in place)
+    write_atomic(summary_path, summary.to_csv(index=False, na_rep=""))
+    write_atomic(comparison_path, comparison.to_csv(index=False, na_rep=""))
     return summary_path, comparison_path

@@ -6,11 +6,18 @@ and prints what it returns; the library modules never print. A handler
 imports that layer only when its sub-command runs, so ``espp-traffic --help``
 never loads SUMO, the web framework or the dashboards. Choices in the help come
 from the registries (planners, vehicle classes, networks, cut-in generators).
+
+Exit codes: 0 done; 1 the command's own failure (a replay that differs, ...);
+2 bad input (one ``error:`` line naming the field); 3 the file system refused
+a write or a read (full disk, read-only, permission denied): one ``error:``
+line naming the path; 4 ``serve`` only: another server holds the data dir;
+130 interrupted.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import sys
 from collections.abc import Sequence
 
@@ -27,7 +34,17 @@ from espp_traffic.cli import (
     serve,
     vehicle_report,
 )
-from espp_traffic.cli._common import EXIT_USAGE
+from espp_traffic.cli._common import EXIT_FILE_SYSTEM, EXIT_USAGE
+
+#: exit code of a write or read the file system refused
+#: errno -> what the ``error:`` line calls it
+_FILE_SYSTEM_ERRORS = {
+    errno.ENOSPC: "disk full",
+    errno.EDQUOT: "disk full (quota)",
+    errno.EROFS: "read-only file system",
+    errno.EACCES: "permission denied",
+    errno.EPERM: "permission denied",
+}
 
 #: The sub-commands in the order ``--help`` lists them.
 COMMANDS = (
@@ -64,6 +81,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         for line in _problems(exc):
             print(f"espp-traffic {args.command}: error: {line}", file=sys.stderr)
         return EXIT_USAGE
+    except OSError as exc:  # a full disk, a read-only or forbidden path: name it
+        kind = _FILE_SYSTEM_ERRORS.get(exc.errno or 0)
+        if kind is None:
+            raise
+        where = exc.filename if exc.filename is not None else "(no file named)"
+        print(f"espp-traffic {args.command}: error: {kind}: {where}", file=sys.stderr)
+        return EXIT_FILE_SYSTEM
 
 
 def _problems(exc: ValueError) -> list[str]:

@@ -17,6 +17,10 @@ from espp_traffic.vehicle.params import VEHICLE_CLASSES
 #: row (or a replay differs, or a single run failed); bad arguments or an invalid spec;
 #: every run of a batch ended in an error row; interrupted (Ctrl-C, resumable).
 EXIT_OK, EXIT_RUNS_FAILED, EXIT_USAGE, EXIT_ALL_RUNS_FAILED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+#: ``serve``: another server holds the data dir; any command: the file system refused a
+#: write (disk full, read-only, permission), named on one ``error:`` line. The service
+#: shell (``api.main``) uses the same two numbers.
+EXIT_DATA_DIR_BUSY, EXIT_FILE_SYSTEM = 4, 5
 
 
 T = TypeVar("T")

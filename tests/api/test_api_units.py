@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -277,3 +278,73 @@ def test_runner_cancel_and_drain_then_resume(tmp_path: Path) -> None:
     other = _submit(store, _spec(name="d", scenario={"ego_speed_mps": [20.0, 30.0]}))
     assert runner.run_job(other) == "succeeded"
     assert count_rows(job_dir(s, other.id)) == (4, 0)
+
+
+def test_a_resumed_job_with_a_row_torn_in_the_middle_reruns_it(tmp_path: Path) -> None:
+    from espp_traffic.batch import run_batch
+
+    runner, store, s = _runner(tmp_path, run_batch, workers=1, run_fn="api_fakes:quick_run")
+    job = _submit(store, _spec(scenario={"ego_speed_mps": [20.0, 25.0, 30.0]}))
+    assert runner.run_job(job) == "succeeded"
+    runs = s.jobs_dir / job.id / "runs.csv"
+    lines = runs.read_text().splitlines(keepends=True)
+    victim = lines[2].split(",")[0]
+    lines[2] = lines[2][:40] + "\n"  # torn in the middle of the file
+    runs.write_text("".join(lines))
+    store.finish(job.id, "failed", error="torn by hand")
+    after, requeued = store.resume(job.id)
+    assert requeued and after is not None and after.status == "queued"
+    job = store.claim_next()
+    assert job is not None
+    assert runner.run_job(job) == "succeeded"
+    ids = [r.split(",")[0] for r in runs.read_text().splitlines()[1:]]
+    assert sorted(ids) == sorted({*ids}) and len(ids) == 6 and ids[-1] == victim
+    assert store.get(job.id).runs_done == 6  # type: ignore[union-attr]
+
+
+def test_resume_takes_a_failed_or_cancelled_job_and_nothing_else(tmp_path: Path) -> None:
+    store = JobStore(tmp_path / "jobs.sqlite")
+    ids = {}
+    for name in ("queued", "running", "succeeded", "failed", "cancelled"):
+        job, _ = store.create(name=name, spec={}, spec_hash=name, runs_total=1)
+        ids[name] = job.id
+    # four claims take the four oldest jobs (queued ... failed) in order; then each
+    # one is given its state ("cancelled" is still queued: its cancel ends it at once)
+    claimed = [store.claim_next("r") for _ in range(4)]
+    assert [j.id for j in claimed if j is not None] == list(ids.values())[:4]
+    store.finish(ids["succeeded"], "succeeded", runner="r")
+    store.finish(ids["failed"], "failed", error="disk full: x", runner="r")
+    store.request_cancel(ids["cancelled"])
+    store.finish(ids["cancelled"], "cancelled", runner="r")
+    store.finish(ids["queued"], "queued", runner="r")
+    for name in ("queued", "running", "succeeded"):
+        after, requeued = store.resume(ids[name])
+        assert not requeued and after is not None and after.status == name
+    for name in ("failed", "cancelled"):
+        after, requeued = store.resume(ids[name])
+        assert requeued and after is not None and after.status == "queued"
+        assert after.error is None and not after.cancel_requested and after.finished_at is None
+    assert store.resume("0" * 32) == (None, False)
+
+
+def test_a_runner_thread_outlives_any_exception_and_fails_the_job_with_it(
+    tmp_path: Path,
+) -> None:
+    runner, store, _ = _runner(tmp_path, FakeBatch(), poll_interval_s=0.05)
+    job, _ = store.create(name="x", spec={}, spec_hash="x", runs_total=1)
+
+    def broken(claimed: Any) -> str:
+        raise RuntimeError("the store answered nonsense")
+
+    runner.run_job = broken  # type: ignore[method-assign]
+    runner.start()
+    try:
+        wait = time.monotonic() + 30
+        while (store.get(job.id).status != "failed") and time.monotonic() < wait:  # type: ignore[union-attr]
+            time.sleep(0.05)
+        after = store.get(job.id)
+        assert after is not None and after.status == "failed"
+        assert after.error == "the job runner failed: RuntimeError: the store answered nonsense"
+        assert runner.alive()
+    finally:
+        runner.stop(5)
