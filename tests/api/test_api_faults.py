@@ -237,7 +237,8 @@ def test_a_network_of_network_dir_runs_and_sumos_refusal_is_in_the_row(
         r = c.post("/v1/jobs", json=spec)
         assert r.status_code == 202, r.text
         end = follow_end(c, r.json()["id"], 180)
-        assert end["status"] == "succeeded" and end["progress"]["failed"] == 1
+        # its only run failed, so the job did (a job with some good runs succeeds)
+        assert end["status"] == "failed" and end["progress"]["failed"] == 1
         (row,) = c.get(f"/v1/jobs/{r.json()['id']}/runs").json()
         assert row["status"] == "error"
         assert "SUMO failed to start" in row["error"]
