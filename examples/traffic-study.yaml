@@ -4,8 +4,10 @@
 #
 # Size: n = 1000 scenarios x 4 planners = 4000 runs; measured at 277 runs per
 # minute on 2 workers, 14.5 minutes (docs/results/traffic-study/README.md).
-# Change sampling.n to resize the study (seeds derive from the scenario index, so
-# a larger n keeps the smaller study's scenarios as its first ones).
+# Change sampling.n to resize the study. Under Latin hypercube every scenario depends
+# on n (each of the n strata holds one), so another n gives other scenarios; to grow a
+# study in place, with a larger n keeping the smaller one's scenarios, run ids and seeds
+# as its first ones, use the nested sampler `sampling: {method: sobol, n: ...}`.
 name: traffic-study
 planners: [cpf_cs, apf_fb, apf_no_lr, espp_apf]
 seed: 2024

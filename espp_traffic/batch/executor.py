@@ -46,7 +46,7 @@ import threading
 import time
 import uuid
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -295,8 +295,36 @@ class _Slot:
         self.discard()
 
 
+class _Pending:
+    """The runs still to submit: a stream, and the runs handed back (tried first)."""
+
+    def __init__(self, runs: Iterator[tuple[int, RunSpec]]) -> None:
+        self._runs = runs
+        self._back: deque[tuple[int, RunSpec]] = deque()
+        self._next: tuple[int, RunSpec] | None = None
+
+    def __bool__(self) -> bool:
+        if self._back or self._next is not None:
+            return True
+        self._next = next(self._runs, None)
+        return self._next is not None
+
+    def pop(self) -> tuple[int, RunSpec]:
+        if self._back:
+            return self._back.popleft()
+        task = self._next if self._next is not None else next(self._runs, None)
+        self._next = None
+        if task is None:
+            raise IndexError("no run left to submit")
+        return task
+
+    def push_back(self, task: tuple[int, RunSpec]) -> None:
+        self._back.appendleft(task)
+
+
 def _run_local(
-    todo: list[tuple[int, RunSpec]],
+    todo: Iterator[tuple[int, RunSpec]],
+    n_todo: int,
     n_workers: int,
     spec: BatchSpec,
     run_fn: RunFnRef | None,
@@ -304,8 +332,8 @@ def _run_local(
     should_stop: Callable[[], bool] | None,
 ) -> bool:
     ctx = multiprocessing.get_context("spawn")
-    pending = deque(todo)
-    slots = [_Slot(ctx, run_fn) for _ in range(min(n_workers, len(pending)))]
+    pending = _Pending(todo)
+    slots = [_Slot(ctx, run_fn) for _ in range(min(n_workers, n_todo))]
     limit = spec.time_limit_s
     stopped = False
     lost_before_start = 0  # consecutive runs whose worker died before beginning them
@@ -316,7 +344,7 @@ def _run_local(
                     if should_stop is not None and should_stop():
                         stopped = True
                         break
-                    slot.assign(pending.popleft(), spec.traces, limit)
+                    slot.assign(pending.pop(), spec.traces, limit)
             busy = [s for s in slots if s.task is not None]
             tasks = [s.task for s in busy if s.task is not None]
             if not busy:
@@ -336,7 +364,7 @@ def _run_local(
                     lost_before_start = 0
                 if isinstance(record, _NotStarted):
                     # the worker died before the run began: not the run's fault
-                    pending.appendleft(task)
+                    pending.push_back(task)
                     lost_before_start += 1
                     if lost_before_start >= _MAX_LOST_BEFORE_START:
                         raise RuntimeError(
@@ -404,7 +432,7 @@ def _collect(
 
 
 def _run_dask(
-    todo: list[tuple[int, RunSpec]],
+    todo: Iterator[tuple[int, RunSpec]],
     address: str,
     spec: BatchSpec,
     run_fn: RunFnRef | None,
@@ -413,14 +441,14 @@ def _run_dask(
 ) -> bool:
     from distributed import Client, as_completed
 
-    pending = deque(todo)
+    pending = _Pending(todo)  # built as submitted: O(window) runs are held
     stopped = False
     with Client(address, set_as_default=False) as client:
         window = 2 * max(1, sum(client.nthreads().values()))
         owners: dict[str, tuple[int, RunSpec]] = {}
 
         def submit() -> Any:
-            index, rs = pending.popleft()
+            index, rs = pending.pop()
             fut = client.submit(
                 execute_run,
                 rs,
@@ -499,7 +527,7 @@ def run_batch(
     -------
     BatchOutcome
     """
-    from espp_traffic.batch.sampling import expand
+    from espp_traffic.batch.sampling import BatchRuns
     from espp_traffic.batch.sink import RunsWriter, open_results_dir, write_trace
 
     if not isinstance(spec, BatchSpec):
@@ -507,10 +535,11 @@ def run_batch(
     if workers is not None and workers < 1:
         raise ValueError(f"workers: must be at least 1, got {workers}")
     out = Path(out_dir)
-    runs = expand(spec)
+    runs = BatchRuns(spec)  # built on demand, never held whole
     existing = open_results_dir(out, spec, len(runs))
-    todo = [(i, rs) for i, rs in runs if rs.run_id not in existing]
-    skipped = len(runs) - len(todo)
+    skipped = sum(runs.index_of(rid) is not None for rid in existing)
+    n_todo = len(runs) - skipped
+    todo = ((i, rs) for i, rs in runs if rs.run_id not in existing)
     if run_fn is None:
         run_fn = DEFAULT_RUN_FN  # read at call time; the workers import it themselves
     done = failed = 0
@@ -528,7 +557,7 @@ def run_batch(
             if progress is not None:
                 minutes = max(time.monotonic() - t0, 1e-9) / 60.0
                 rate = done / minutes
-                remaining = len(todo) - done
+                remaining = n_todo - done
                 progress(
                     Progress(
                         done=skipped + done,
@@ -541,12 +570,12 @@ def run_batch(
                 )
 
         stopped = False
-        if todo:
+        if n_todo:
             if scheduler:
                 stopped = _run_dask(todo, scheduler, spec, run_fn, on_record, should_stop)
             else:
                 n = workers if workers is not None else default_workers()
-                stopped = _run_local(todo, n, spec, run_fn, on_record, should_stop)
+                stopped = _run_local(todo, n_todo, n, spec, run_fn, on_record, should_stop)
     return BatchOutcome(
         done=done, failed=failed, skipped=skipped, total=len(runs), out_dir=out, stopped=stopped
     )

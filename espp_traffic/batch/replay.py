@@ -20,13 +20,13 @@ column is, and one the file lacks is a difference.
 from __future__ import annotations
 
 import random
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from espp_traffic.batch.executor import RunFnRef, execute_run
-from espp_traffic.batch.sampling import expand
+from espp_traffic.batch.sampling import BatchRuns
 from espp_traffic.batch.sink import (
     format_row,
     read_manifest,
@@ -90,11 +90,16 @@ class Replay:
 
 @dataclass(frozen=True)
 class ResultsFolder:
-    """A results folder's spec (from its manifest), its runs and its stored rows."""
+    """A results folder's spec (from its manifest), its runs and its stored rows.
+
+    ``runs`` maps a run id to ``(scenario_index, RunSpec)``; it is the batch's
+    :attr:`~espp_traffic.batch.sampling.BatchRuns.by_id` view, which parses the
+    id (O(1)) instead of holding every run.
+    """
 
     path: Path
     spec: BatchSpec
-    runs: dict[str, tuple[int, RunSpec]]
+    runs: Mapping[str, tuple[int, RunSpec]]
     rows: dict[str, dict[str, str]]
     columns: tuple[str, ...]
 
@@ -103,7 +108,7 @@ class ResultsFolder:
         out = Path(out_dir)
         manifest = read_manifest(out)
         spec = parse_spec(manifest["spec"], f"{out}/manifest.json")
-        runs = {rs.run_id: (i, rs) for i, rs in expand(spec)}
+        runs = BatchRuns(spec).by_id
         rows: dict[str, dict[str, str]] = {}
         for row in read_rows(out):
             rows.setdefault(row["run_id"], row)  # the first row of a run id counts

@@ -1,9 +1,11 @@
-"""Expand a batch spec into runs: grid, random or Latin-hypercube scenarios.
+"""Runs of a batch spec, produced on demand: grid, random, Latin-hypercube or Sobol scenarios.
 
 A *scenario* is one assignment of every scenario (and planner) parameter; a
-*run* is a scenario with one planner. :func:`expand` returns, for each
-scenario index ``i`` and each planner in the spec's order, ``(i, RunSpec)``
-with ``run_id = f"s{i:05d}-{planner}"``.
+*run* is a scenario with one planner. :class:`BatchRuns` is the batch's runs
+as a sequence: run ``k`` is scenario ``i = k // len(planners)`` with planner
+``planners[k % len(planners)]``, ``run_id = f"s{i:05d}-{planner}"``. Each
+run is built when it is asked for, so submitting, resuming and looking up a
+run never holds the whole list; :func:`expand` is the list, for convenience.
 
 Common random numbers
     Every planner gets exactly the same scenario and the same per-run seed for a
@@ -14,10 +16,10 @@ Seeds
     ``numpy.random.SeedSequence(master, spawn_key=(stream, ...))``: the run seed
     of scenario ``i`` is ``SeedSequence(master, spawn_key=(2, i))`` reduced to
     31 bits, the draws of random scenario ``i`` come from
-    ``SeedSequence(master, spawn_key=(0, i))``, and the LHS permutations from
-    ``SeedSequence(master, spawn_key=(1,))``. Nothing depends on worker count
-    or execution order; a random batch with a larger ``n`` keeps the first
-    scenarios of a smaller one.
+    ``SeedSequence(master, spawn_key=(0, i))``, the LHS permutations from
+    ``SeedSequence(master, spawn_key=(1,))`` and the Sobol scrambling from
+    ``SeedSequence(master, spawn_key=(3,))``. Nothing depends on worker count
+    or execution order.
 
 Sampling
     For each varying dimension ``j`` (scenario fields in ``ScenarioParams``
@@ -26,19 +28,35 @@ Sampling
     uniform ``low + u (high - low)``; truncated normal
     ``mean + sd * Phi^-1(Phi(a) + u (Phi(b) - Phi(a)))`` with
     ``a, b = (low - mean)/sd, (high - mean)/sd``; choice
-    ``values[floor(u * k)]``. ``random`` draws ``u_ij`` independently; ``lhs``
-    sets ``u_ij = (pi_j(i) + v_ij) / n`` with ``pi_j`` a random permutation of
-    ``0..n-1`` and ``v_ij ~ U[0, 1)``, so each of the ``n`` equal-probability
-    strata of every dimension holds exactly one scenario. Lists in random/lhs
-    are sampled as ``choice``.
+    ``values[floor(u * k)]``. Lists in random/lhs/sobol are sampled as
+    ``choice``.
+
+    * ``random`` draws ``u_ij`` independently per scenario.
+    * ``lhs`` sets ``u_ij = (pi_j(i) + v_ij) / n`` with ``pi_j`` a random
+      permutation of ``0..n-1`` and ``v_ij ~ U[0, 1)``, so each of the ``n``
+      equal-probability strata of every dimension holds exactly one scenario.
+      Only the permutations are kept; ``v_ij`` is drawn again on demand from
+      the generator's state after ``pi_j`` (advanced by ``i`` draws).
+    * ``sobol`` takes ``u_i`` as point ``i`` of a scrambled Sobol sequence
+      (``scipy.stats.qmc.Sobol``, Owen scrambling with a digital shift). Point
+      ``i`` does not depend on ``n``, so the sampler is *nested*: a study with a
+      larger ``n`` keeps the scenarios (and run ids and seeds) of a smaller one
+      as its first ones and grows in place. Its balance is best when ``n`` is a
+      power of two.
+
+    ``random`` and ``sobol`` are nested; ``lhs`` is not (every stratum, hence
+    scenario 0, depends on ``n``).
 """
 
 from __future__ import annotations
 
 import itertools
 import math
+import re
+import warnings
+from collections.abc import Iterator, Mapping, Sequence
 from statistics import NormalDist
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 
@@ -55,8 +73,11 @@ from espp_traffic.batch.spec import (
 )
 from espp_traffic.schema import RunSpec, ScenarioParams
 
-_STREAM_RANDOM, _STREAM_LHS, _STREAM_SEED = 0, 1, 2
+_STREAM_RANDOM, _STREAM_LHS, _STREAM_SEED, _STREAM_SOBOL = 0, 1, 2, 3
 _STD_NORMAL = NormalDist()
+#: scenarios built at once while iterating (their unit numbers are drawn together)
+CHUNK_SCENARIOS = 1024
+_RUN_ID = re.compile(r"s(\d{5,})-(.+)")
 
 
 def run_seed(master_seed: int, scenario_index: int) -> int:
@@ -102,61 +123,225 @@ def _is_varying(entry: Entry) -> bool:
     return isinstance(entry, Uniform | Normal | Choice | list)
 
 
+class _Units:
+    """The unit numbers ``u_ij`` of scenarios ``start..stop-1`` for one sampling method."""
+
+    def __init__(self, spec: BatchSpec, m: int) -> None:
+        self.method = spec.sampling.method
+        self.seed = spec.seed
+        self.n = int(spec.sampling.n or 0)
+        self.m = m
+        self._lhs: list[tuple[np.ndarray, Any]] = []  # permutation, generator state after it
+        self._sobol: Any = None
+        if self.method == "lhs":
+            rng = np.random.default_rng(np.random.SeedSequence(spec.seed, spawn_key=(_STREAM_LHS,)))
+            for _ in range(m):
+                perm = rng.permutation(self.n).astype(np.int32 if self.n < 2**31 else np.int64)
+                # v_j is the next n doubles (one 64-bit draw each): keep the state, pass them
+                self._lhs.append((perm, rng.bit_generator.state))
+                rng.random(self.n)
+        elif self.method == "sobol" and m:
+            from scipy.stats import qmc
+
+            rng = np.random.default_rng(
+                np.random.SeedSequence(spec.seed, spawn_key=(_STREAM_SOBOL,))
+            )
+            self._sobol = qmc.Sobol(m, scramble=True, rng=rng)
+
+    def __call__(self, start: int, stop: int) -> np.ndarray:
+        count = stop - start
+        if self.method == "random":
+            units = np.empty((count, self.m))
+            for row, i in enumerate(range(start, stop)):
+                ss = np.random.SeedSequence(self.seed, spawn_key=(_STREAM_RANDOM, i))
+                units[row] = np.random.default_rng(ss).random(self.m)
+            return units
+        if self.method == "lhs":
+            units = np.empty((count, self.m))
+            for j, (perm, state) in enumerate(self._lhs):
+                bits = np.random.PCG64()
+                bits.state = state
+                bits.advance(start)
+                v = np.random.Generator(bits).random(count)
+                units[:, j] = (perm[start:stop] + v) / self.n
+            return units
+        if self._sobol is None:  # nothing varies
+            return np.empty((count, 0))
+        self._sobol.reset()
+        if start:
+            self._sobol.fast_forward(start)
+        with warnings.catch_warnings():  # balance needs 2^k points; a slice is still exact
+            warnings.simplefilter("ignore", UserWarning)
+            return np.asarray(self._sobol.random(count))
+
+
+class BatchRuns(Sequence[tuple[int, RunSpec]]):
+    """The runs of a batch as a lazy sequence of ``(scenario_index, RunSpec)``.
+
+    Scenario-major: for scenario ``i`` the planners appear in the spec's order
+    and share the scenario and the seed ``run_seed(spec.seed, i)`` (common
+    random numbers). ``len``, indexing, slicing and iteration build only the
+    runs asked for (iteration in chunks of :data:`CHUNK_SCENARIOS`
+    scenarios); memory is O(1) in the number of runs, except Latin hypercube's
+    per-dimension permutations (4 bytes per scenario and dimension).
+    :meth:`index_of` and :attr:`by_id` look a run id up in O(1).
+    """
+
+    def __init__(self, spec: BatchSpec) -> None:
+        self.spec = spec
+        self.planners = list(spec.planners)
+        dims = _dimensions(spec)
+        self._fixed = [(s, k, e) for s, k, e, _ in dims if not _is_varying(e)]
+        self._varying = [(s, k, e, d) for s, k, e, d in dims if _is_varying(e)]
+        if spec.sampling.method == "grid":
+            self._axes: list[list[Any]] = [list(e) for _, _, e, _ in self._varying]  # type: ignore[arg-type]
+            self.n_scenarios = math.prod(len(a) for a in self._axes)
+            self._units: _Units | None = None
+        else:
+            self._axes = []
+            self.n_scenarios = int(spec.sampling.n or 0)
+            self._units = _Units(spec, len(self._varying))
+
+    # ------------------------------------------------------------------ scenarios
+
+    def _rows(self, start: int, stop: int) -> list[list[Any]]:
+        """The varying values of scenarios ``start..stop-1``, one list per scenario."""
+        if self._units is None:  # grid: the mixed-radix digits of i, the last axis fastest
+            rows = []
+            for i in range(start, stop):
+                digits = []
+                for axis in reversed(self._axes):
+                    i, d = divmod(i, len(axis))
+                    digits.append(axis[d])
+                rows.append(digits[::-1])
+            return rows
+        units = self._units(start, stop)
+        return [
+            [_from_unit(e, d, float(units[r, j])) for j, (_, _, e, d) in enumerate(self._varying)]
+            for r in range(stop - start)
+        ]
+
+    def scenarios(self, start: int = 0, stop: int | None = None) -> list[dict[str, dict[str, Any]]]:
+        """Scenarios ``start..stop-1`` as ``{"scenario": {...}, "planner_params": {...}}``."""
+        stop = self.n_scenarios if stop is None else min(stop, self.n_scenarios)
+        out: list[dict[str, dict[str, Any]]] = []
+        for row in self._rows(start, stop) if start < stop else []:
+            scen: dict[str, dict[str, Any]] = {"scenario": {}, "planner_params": {}}
+            for section, key, value in self._fixed:
+                scen[section][key] = value
+            for (section, key, _, _), value in zip(self._varying, row, strict=True):
+                scen[section][key] = value
+            out.append(scen)
+        return out
+
+    def _scenario_runs(self, start: int, stop: int) -> Iterator[tuple[int, RunSpec]]:
+        for i, scen in enumerate(self.scenarios(start, stop), start=start):
+            params = {k: float(v) for k, v in scen["planner_params"].items()}
+            scenario = ScenarioParams(**scen["scenario"], planner_params=params)
+            seed = run_seed(self.spec.seed, i)
+            for planner in self.planners:
+                rs = RunSpec(
+                    run_id=run_id(i, planner), planner=planner, seed=seed, scenario=scenario
+                )
+                yield i, rs
+
+    # ------------------------------------------------------------------ the sequence
+
+    def __len__(self) -> int:
+        return self.n_scenarios * len(self.planners)
+
+    @overload
+    def __getitem__(self, k: int) -> tuple[int, RunSpec]: ...
+
+    @overload
+    def __getitem__(self, k: slice) -> list[tuple[int, RunSpec]]: ...
+
+    def __getitem__(self, k: int | slice) -> tuple[int, RunSpec] | list[tuple[int, RunSpec]]:
+        if isinstance(k, slice):
+            return [self[j] for j in range(*k.indices(len(self)))]
+        if isinstance(k, bool) or not isinstance(k, int | np.integer):
+            raise TypeError(f"run index: expected an integer, got {k!r}")
+        k = int(k)
+        n = len(self)
+        if k < 0:
+            k += n
+        if not 0 <= k < n:
+            raise IndexError(f"run index: {k} is outside [0, {n - 1}]")
+        i, p = divmod(k, len(self.planners))
+        return list(self._scenario_runs(i, i + 1))[p]
+
+    def __iter__(self) -> Iterator[tuple[int, RunSpec]]:
+        return self.iter_from(0)
+
+    def iter_from(self, k: int) -> Iterator[tuple[int, RunSpec]]:
+        """The runs from run ``k`` on, built a chunk of scenarios at a time."""
+        first, skip = divmod(max(0, k), len(self.planners))
+        for start in range(first, self.n_scenarios, CHUNK_SCENARIOS):
+            chunk = self._scenario_runs(start, min(start + CHUNK_SCENARIOS, self.n_scenarios))
+            yield from itertools.islice(chunk, skip, None)
+            skip = 0
+
+    # ------------------------------------------------------------------ run ids
+
+    def index_of(self, rid: str) -> int | None:
+        """The position of run id ``rid`` in the sequence; ``None`` if it is not a run
+        of this batch. O(1): the id is parsed, never searched for."""
+        match = _RUN_ID.fullmatch(rid) if isinstance(rid, str) else None
+        if match is None:
+            return None
+        i, planner = int(match.group(1)), match.group(2)
+        if i >= self.n_scenarios or planner not in self.planners or run_id(i, planner) != rid:
+            return None
+        return i * len(self.planners) + self.planners.index(planner)
+
+    def __contains__(self, item: object) -> bool:
+        """A run id is looked up in O(1); a ``(scenario_index, RunSpec)`` pair is compared
+        with the run at its place."""
+        if isinstance(item, str):
+            return self.index_of(item) is not None
+        if not (isinstance(item, tuple) and len(item) == 2 and isinstance(item[1], RunSpec)):
+            return False
+        k = self.index_of(item[1].run_id)
+        return k is not None and self[k] == item
+
+    @property
+    def by_id(self) -> RunsById:
+        """The runs as a read-only mapping ``run_id -> (scenario_index, RunSpec)``."""
+        return RunsById(self)
+
+
+class RunsById(Mapping[str, tuple[int, RunSpec]]):
+    """``run_id -> (scenario_index, RunSpec)`` over a :class:`BatchRuns`, in O(1) per
+    lookup (nothing is held but the runs' sequence)."""
+
+    def __init__(self, runs: BatchRuns) -> None:
+        self.runs = runs
+
+    def __getitem__(self, rid: str) -> tuple[int, RunSpec]:
+        k = self.runs.index_of(rid)
+        if k is None:
+            raise KeyError(rid)
+        return self.runs[k]
+
+    def __contains__(self, rid: object) -> bool:
+        return isinstance(rid, str) and self.runs.index_of(rid) is not None
+
+    def __iter__(self) -> Iterator[str]:
+        for i in range(self.runs.n_scenarios):
+            for planner in self.runs.planners:
+                yield run_id(i, planner)
+
+    def __len__(self) -> int:
+        return len(self.runs)
+
+
 def sample_scenarios(spec: BatchSpec) -> list[dict[str, dict[str, Any]]]:
     """Every scenario of the batch as ``{"scenario": {...}, "planner_params": {...}}``."""
-    dims = _dimensions(spec)
-    fixed = [(s, k, e) for s, k, e, _ in dims if not _is_varying(e)]
-    varying = [(s, k, e, d) for s, k, e, d in dims if _is_varying(e)]
-    rows: list[list[Any]] = []
-    if spec.sampling.method == "grid":
-        axes = [e for _, _, e, _ in varying]
-        rows = [list(combo) for combo in itertools.product(*axes)]  # type: ignore[arg-type]
-    else:
-        n = int(spec.sampling.n or 0)
-        m = len(varying)
-        if spec.sampling.method == "random":
-            units = np.empty((n, m))
-            for i in range(n):
-                rng = np.random.default_rng(
-                    np.random.SeedSequence(spec.seed, spawn_key=(_STREAM_RANDOM, i))
-                )
-                units[i] = rng.random(m)
-        else:
-            rng = np.random.default_rng(np.random.SeedSequence(spec.seed, spawn_key=(_STREAM_LHS,)))
-            units = np.empty((n, m))
-            for j in range(m):
-                units[:, j] = (rng.permutation(n) + rng.random(n)) / n
-        rows = [
-            [_from_unit(e, d, float(units[i, j])) for j, (_, _, e, d) in enumerate(varying)]
-            for i in range(n)
-        ]
-    out: list[dict[str, dict[str, Any]]] = []
-    for row in rows:
-        scen: dict[str, dict[str, Any]] = {"scenario": {}, "planner_params": {}}
-        for section, key, value in fixed:
-            scen[section][key] = value
-        for (section, key, _, _), value in zip(varying, row, strict=True):
-            scen[section][key] = value
-        out.append(scen)
-    return out
+    return BatchRuns(spec).scenarios()
 
 
 def expand(spec: BatchSpec) -> list[tuple[int, RunSpec]]:
-    """All runs of the batch as ``(scenario_index, RunSpec)``, scenario-major.
-
-    Returns
-    -------
-    list of (int, RunSpec)
-        ``n_scenarios * len(spec.planners)`` runs; for scenario ``i`` the
-        planners appear in the spec's order and share the scenario and the seed
-        ``run_seed(spec.seed, i)`` (common random numbers).
+    """All runs of the batch as a list of ``(scenario_index, RunSpec)``, scenario-major:
+    ``list(BatchRuns(spec))`` (see :class:`BatchRuns`; prefer it for large batches).
     """
-    runs: list[tuple[int, RunSpec]] = []
-    for i, scen in enumerate(sample_scenarios(spec)):
-        params = {k: float(v) for k, v in scen["planner_params"].items()}
-        scenario = ScenarioParams(**scen["scenario"], planner_params=params)
-        seed = run_seed(spec.seed, i)
-        for planner in spec.planners:
-            rs = RunSpec(run_id=run_id(i, planner), planner=planner, seed=seed, scenario=scenario)
-            runs.append((i, rs))
-    return runs
+    return list(BatchRuns(spec))

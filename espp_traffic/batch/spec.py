@@ -7,7 +7,7 @@ field it wants to set, either
 
 * a fixed value: ``ego_speed_mps: 30``;
 * a list of values: ``ego_speed_mps: [20, 25, 30, 35]`` (the grid's axes; in
-  ``random``/``lhs`` sampling a list is drawn from as ``{dist: choice}``);
+  ``random``/``lhs``/``sobol`` sampling a list is drawn from as ``{dist: choice}``);
 * a distribution: ``{dist: uniform, low, high}``,
   ``{dist: normal, mean, sd, low, high}`` (truncated to ``[low, high]``) or
   ``{dist: choice, values: [...]}``.
@@ -275,15 +275,18 @@ def truncation(entry: Normal, domain: FieldDomain) -> tuple[float, float]:
 
 
 class Sampling(_Strict):
-    """``grid``: full product of the lists; ``random``/``lhs``: ``n`` sampled scenarios."""
+    """``grid``: full product of the lists; ``random``/``lhs``/``sobol``: ``n`` sampled
+    scenarios (``sobol``: scrambled Sobol points, nested in ``n``)."""
 
-    method: Literal["grid", "random", "lhs"] = "grid"
+    method: Literal["grid", "random", "lhs", "sobol"] = "grid"
     n: int | None = Field(None, ge=1, le=1_000_000)
 
     @model_validator(mode="after")
     def _n_matches_method(self) -> Sampling:
         if self.method == "grid" and self.n is not None:
-            raise ValueError("sampling.n: only random and lhs take n; a grid's size is its lists")
+            raise ValueError(
+                "sampling.n: only random, lhs and sobol take n; a grid's size is its lists"
+            )
         if self.method != "grid" and self.n is None:
             raise ValueError(
                 f"sampling.n: method {self.method} needs n, an integer in [1, 1000000]"
@@ -375,7 +378,8 @@ class BatchSpec(_Strict):
                     if is_distribution(entry):
                         raise ValueError(
                             f"{section}.{key}: sampling.method grid cannot draw from a "
-                            f"distribution; give a list of values or use method random or lhs"
+                            "distribution; give a list of values or use method random, lhs or "
+                            "sobol"
                         )
         return self
 
