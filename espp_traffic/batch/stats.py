@@ -6,6 +6,12 @@ between planners (common random numbers pair run ``s00042-a`` with
 ``s00042-b``) with the exact McNemar test. :func:`write_statistics` needs only
 the results folder, so it also works on partial results while a batch runs.
 
+Both tables come from :class:`RunningStatistics`, which keeps running counts
+per planner and bin and discordant-pair counts per planner pair as rows
+arrive (a chunk at a time, in any order), so rates, intervals and the paired
+tests cost O(groups) at the end; the quantiles are exact, from the ok rows'
+metric values (kept per planner with one bin code per swept parameter).
+
 Choices made where no source fixes them
 ---------------------------------------
 * Wilson interval for ``n = 0``: ``[0, 1]`` (no information); the rate itself
@@ -166,26 +172,6 @@ class _Bins:
             name in SCENARIO_DOMAINS and SCENARIO_DOMAINS[name].kind == "number"
         )
 
-    def groups(self, df: pd.DataFrame) -> list[tuple[str, float | None, float | None, pd.Series]]:
-        col = df[self.name]
-        if self.edges is not None:
-            values = pd.to_numeric(col, errors="coerce").to_numpy(dtype=float)
-            idx = np.clip(np.searchsorted(self.edges, values, side="right") - 1, 0, N_BINS - 1)
-            out: list[tuple[str, float | None, float | None, pd.Series]] = []
-            for b in range(len(self.edges) - 1):
-                lo, hi = float(self.edges[b]), float(self.edges[b + 1])
-                close = "]" if b == len(self.edges) - 2 else ")"
-                mask = pd.Series((idx == b) & np.isfinite(values), index=df.index)
-                out.append((f"[{_fmt(lo)}, {_fmt(hi)}{close}", lo, hi, mask))
-            return out
-        if self.numeric:
-            values = pd.to_numeric(col, errors="coerce")
-            return [
-                (_fmt(float(v)), float(v), float(v), values == v)
-                for v in sorted(values.dropna().unique())
-            ]
-        return [(str(v), None, None, col == v) for v in sorted(col.dropna().unique())]
-
 
 def _edges(entry: object, domain: FieldDomain) -> np.ndarray | None:
     """``N_BINS`` equal intervals over a distribution's range; ``None`` for values."""
@@ -242,81 +228,266 @@ def _bins_from_data(df: pd.DataFrame) -> list[_Bins]:
     return out
 
 
-# --------------------------------------------------------------------------- tables
+# --------------------------------------------------------------------------- running counts
 
 
-def _group_stats(sel: pd.DataFrame) -> dict[str, Any]:
-    ok = sel[sel["status"] == "ok"]
-    n = len(ok)
-    row: dict[str, Any] = {"n": n, "n_error": int((sel["status"] == "error").sum())}
-    for outcome in OUTCOMES:
-        k = int(ok[outcome].sum())
+class _GroupCounts:
+    """Counts of one parameter's bins for one planner, by bin code: rows (any status),
+    ok rows, error rows and, among the ok ones, collisions and safe stops."""
+
+    __slots__ = ("counts",)
+
+    def __init__(self) -> None:
+        self.counts = np.zeros((0, 5), dtype=np.int64)
+
+    def add(
+        self, codes: np.ndarray, ok: np.ndarray, error: np.ndarray, outcomes: np.ndarray
+    ) -> None:
+        keep = codes >= 0
+        if not keep.any():
+            return
+        codes = codes[keep]
+        size = int(codes.max()) + 1
+        if size > len(self.counts):
+            grown = np.zeros((size, 5), dtype=np.int64)
+            grown[: len(self.counts)] = self.counts
+            self.counts = grown
+        cols = [np.ones(len(codes), dtype=np.int64), ok[keep], error[keep]]
+        cols += [outcomes[keep, j] & ok[keep] for j in range(len(OUTCOMES))]
+        for c, values in enumerate(cols):
+            self.counts[:, c] += np.bincount(codes, weights=values, minlength=len(self.counts))[
+                : len(self.counts)
+            ].astype(np.int64)
+
+
+class _BinCoder:
+    """Turns one swept parameter's column into bin codes (``-1``: in no bin).
+
+    Intervals (``edges``) have fixed codes ``0..N_BINS-1``; bins by value get a
+    code per distinct value in order of first appearance, and are sorted by
+    value when the table is written.
+    """
+
+    def __init__(self, bins: _Bins) -> None:
+        self.bins = bins
+        self.keys: list[Any] = []
+        self._codes: dict[Any, int] = {}
+
+    def codes(self, chunk: pd.DataFrame) -> np.ndarray:
+        b = self.bins
+        if b.name not in chunk:
+            return np.full(len(chunk), -1, dtype=np.int64)
+        col = chunk[b.name]
+        if b.edges is not None:
+            values = pd.to_numeric(col, errors="coerce").to_numpy(dtype=float)
+            idx = np.clip(np.searchsorted(b.edges, values, side="right") - 1, 0, N_BINS - 1)
+            return np.where(np.isfinite(values), idx, -1).astype(np.int64)
+        raw = pd.to_numeric(col, errors="coerce") if b.numeric else col
+        out = np.empty(len(chunk), dtype=np.int64)
+        for r, v in enumerate(raw.tolist()):
+            if v is None or (isinstance(v, float) and math.isnan(v)):
+                out[r] = -1
+                continue
+            key = float(v) if b.numeric else v
+            code = self._codes.get(key)
+            if code is None:
+                code = self._codes[key] = len(self.keys)
+                self.keys.append(key)
+            out[r] = code
+        return out
+
+    def labelled(self, present: np.ndarray) -> list[tuple[str, float | None, float | None, int]]:
+        """``(label, low, high, code)`` of the bins a planner's table lists, in order."""
+        b = self.bins
+        if b.edges is not None:
+            out: list[tuple[str, float | None, float | None, int]] = []
+            for code in range(len(b.edges) - 1):
+                lo, hi = float(b.edges[code]), float(b.edges[code + 1])
+                close = "]" if code == len(b.edges) - 2 else ")"
+                out.append((f"[{_fmt(lo)}, {_fmt(hi)}{close}", lo, hi, code))
+            return out
+        codes = [c for c in range(len(self.keys)) if c < len(present) and present[c]]
+        codes.sort(key=lambda c: self.keys[c])
+        if b.numeric:
+            return [(_fmt(self.keys[c]), self.keys[c], self.keys[c], c) for c in codes]
+        return [(str(self.keys[c]), None, None, c) for c in codes]
+
+
+class _PlannerState:
+    """One planner's running counts and, for the quantiles, its ok rows' metric values
+    with their bin codes (appended a chunk at a time)."""
+
+    def __init__(self, n_bins: int) -> None:
+        self.all = _GroupCounts()
+        self.groups = [_GroupCounts() for _ in range(n_bins)]
+        self.values: list[list[np.ndarray]] = [[] for _ in metric_columns()]
+        self.codes: list[list[np.ndarray]] = [[] for _ in range(n_bins)]
+
+
+class RunningStatistics:
+    """``summary.csv`` and ``comparison.csv`` kept current as rows arrive.
+
+    :meth:`add` takes rows (a DataFrame with :func:`~espp_traffic.batch.sink.read_runs`'s
+    columns, any number at a time, in any order, each run id once) and updates
+
+    * per planner and bin: rows, ok rows, errors, collisions and safe stops, so
+      rates and Wilson intervals need only these counts;
+    * per planner pair and outcome: paired runs and the discordant counts
+      (a scenario's rows are held only until every planner's row has come);
+    * per planner and metric: the ok rows' values (8 bytes a value) with one bin
+      code per swept parameter (8 bytes), from which :meth:`summary` takes the
+      exact quantiles (numpy's default, linear), so the tables are the same as
+      those computed from the whole ``runs.csv`` at once.
+
+    ``planners`` orders the tables; rows of other planners are not counted.
+    """
+
+    def __init__(self, planners: list[str], bins: list[_Bins]) -> None:
+        self.planners = list(planners)
+        self._coders = [_BinCoder(b) for b in bins]
+        self._state = {p: _PlannerState(len(bins)) for p in self.planners}
+        self._pos = {p: k for k, p in enumerate(self.planners)}
+        npl = len(self.planners)
+        # [a][b][outcome]: pairs, a true, b true, a only, b only
+        self._pairs = [[[[0] * 5 for _ in OUTCOMES] for _ in range(npl)] for _ in range(npl)]
+        # scenario index -> {planner position: outcomes, or None for a row not ok}
+        self._open: dict[int, dict[int, tuple[bool, ...] | None]] = {}
+
+    def add(self, runs: pd.DataFrame) -> None:
+        """Count ``runs`` (typed rows; a swept planner parameter is read from the
+        ``planner_params`` JSON column when its own column is absent)."""
+        if not len(runs):
+            return
+        wanted = [c.bins.name for c in self._coders if c.bins.name.startswith(PLANNER_PARAM_GROUP)]
+        if any(name not in runs for name in wanted) and "planner_params" in runs:
+            runs = _with_planner_param_columns(runs)
+        codes = [c.codes(runs) for c in self._coders]
+        status = runs["status"].to_numpy()
+        ok_all = status == "ok"
+        error_all = status == "error"
+        outcomes_all = np.column_stack([runs[o].astype(bool).to_numpy() for o in OUTCOMES])
+        planner_col = runs["planner"].to_numpy()
+        for p, state in self._state.items():
+            sel = planner_col == p
+            if not sel.any():
+                continue
+            ok, error, outs = ok_all[sel], error_all[sel], outcomes_all[sel]
+            state.all.add(np.zeros(int(sel.sum()), dtype=np.int64), ok, error, outs)
+            for g, group_codes in enumerate(codes):
+                state.groups[g].add(group_codes[sel], ok, error, outs)
+                state.codes[g].append(group_codes[sel][ok])
+            sub = runs.loc[sel]
+            for m, metric in enumerate(metric_columns()):
+                state.values[m].append(sub[metric].to_numpy(dtype=float)[ok])
+        self._pair(runs["scenario_index"].to_numpy(), planner_col, ok_all, outcomes_all)
+
+    def _pair(
+        self, index: np.ndarray, planner: np.ndarray, ok: np.ndarray, outcomes: np.ndarray
+    ) -> None:
+        npl = len(self.planners)
+        for i, p, is_ok, outs in zip(
+            index.tolist(), planner.tolist(), ok.tolist(), outcomes.tolist(), strict=True
+        ):
+            a = self._pos.get(p)
+            if a is None:
+                continue
+            seen = self._open.setdefault(i, {})
+            mine = tuple(outs) if is_ok else None
+            if mine is not None:
+                for b, theirs in seen.items():
+                    if theirs is None or b == a:
+                        continue
+                    lo, hi = (a, b) if a < b else (b, a)
+                    x_lo, x_hi = (mine, theirs) if a < b else (theirs, mine)
+                    for cell, xa, xb in zip(self._pairs[lo][hi], x_lo, x_hi, strict=True):
+                        cell[0] += 1
+                        cell[1] += xa
+                        cell[2] += xb
+                        cell[3] += xa and not xb
+                        cell[4] += xb and not xa
+            seen[a] = mine
+            if len(seen) == npl:
+                del self._open[i]
+
+    def summary(self) -> pd.DataFrame:
+        """One row per planner and group (see ``docs/results-schema.md``)."""
+        rows = []
+        for planner, state in self._state.items():
+            values = [_joined(v) for v in state.values]
+            rows.append(
+                {
+                    "planner": planner,
+                    "group": "all",
+                    "bin": "all",
+                    "bin_low": None,
+                    "bin_high": None,
+                }
+                | _stats_row(state.all.counts, 0, values, None)
+            )
+            for g, coder in enumerate(self._coders):
+                counts = state.groups[g].counts
+                codes = _joined(state.codes[g], np.int64)
+                present = counts[:, 0] > 0
+                for label, lo, hi, code in coder.labelled(present):
+                    rows.append(
+                        {"planner": planner, "group": coder.bins.name, "bin": label}
+                        | {"bin_low": lo, "bin_high": hi}
+                        | _stats_row(counts, code, values, codes == code)
+                    )
+        return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
+
+    def comparison(self) -> pd.DataFrame:
+        """Paired comparison of every pair of planners on every outcome."""
+        rows = []
+        for a_pos, a in enumerate(self.planners):
+            for b_pos in range(a_pos + 1, len(self.planners)):
+                for o, outcome in enumerate(OUTCOMES):
+                    n, k_a, k_b, a_only, b_only = self._pairs[a_pos][b_pos][o]
+                    rate_a = k_a / n if n else math.nan
+                    rate_b = k_b / n if n else math.nan
+                    rows.append(
+                        {
+                            "planner_a": a,
+                            "planner_b": self.planners[b_pos],
+                            "outcome": outcome,
+                            "n_pairs": n,
+                            "rate_a": rate_a,
+                            "rate_b": rate_b,
+                            "diff": rate_a - rate_b,
+                            "a_only": a_only,
+                            "b_only": b_only,
+                            "mcnemar_p": mcnemar_exact_p(a_only, b_only),
+                        }
+                    )
+        return pd.DataFrame(rows, columns=COMPARISON_COLUMNS)
+
+
+def _joined(parts: list[np.ndarray], dtype: Any = float) -> np.ndarray:
+    return np.concatenate(parts) if parts else np.empty(0, dtype=dtype)
+
+
+def _stats_row(
+    counts: np.ndarray, code: int, values: list[np.ndarray], mask: np.ndarray | None
+) -> dict[str, Any]:
+    """A summary row's counts, rates, intervals and quantiles; ``mask`` picks the group's
+    ok rows out of the planner's ``values`` (``None``: all of them)."""
+    _, n, n_error, *ks = (int(v) for v in counts[code]) if code < len(counts) else (0,) * 5
+    row: dict[str, Any] = {"n": n, "n_error": n_error}
+    for outcome, k in zip(OUTCOMES, ks, strict=True):
         low, high = wilson_interval(k, n)
         row[f"{outcome}_rate"] = k / n if n else math.nan
         row[f"{outcome}_ci_low"], row[f"{outcome}_ci_high"] = low, high
-    for metric in metric_columns():
-        values = ok[metric].dropna().to_numpy(dtype=float)
-        qs = np.quantile(values, list(QUANTILES.values())) if len(values) else [math.nan] * 3
+    for metric, all_values in zip(metric_columns(), values, strict=True):
+        sel = all_values if mask is None else all_values[mask]
+        sel = sel[~np.isnan(sel)]
+        qs = np.quantile(sel, list(QUANTILES.values())) if len(sel) else [math.nan] * 3
         for q, v in zip(QUANTILES, qs, strict=True):
             row[f"{metric}_{q}"] = float(v)
     return row
 
 
-def summarize(runs: pd.DataFrame, planners: list[str], bins: list[_Bins]) -> pd.DataFrame:
-    """One row per planner and group (see ``docs/results-schema.md``)."""
-    rows = []
-    for planner in planners:
-        sel = runs[runs["planner"] == planner]
-        rows.append(
-            {"planner": planner, "group": "all", "bin": "all", "bin_low": None, "bin_high": None}
-            | _group_stats(sel)
-        )
-        for b in bins:
-            for label, lo, hi, mask in b.groups(sel):
-                rows.append(
-                    {"planner": planner, "group": b.name, "bin": label, "bin_low": lo}
-                    | {"bin_high": hi}
-                    | _group_stats(sel[mask])
-                )
-    return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
-
-
-def compare(runs: pd.DataFrame, planners: list[str]) -> pd.DataFrame:
-    """Paired comparison of every pair of planners on every outcome."""
-    ok = runs[runs["status"] == "ok"]
-    by_planner = {p: ok[ok["planner"] == p].set_index("scenario_index") for p in planners}
-    rows = []
-    for i, a in enumerate(planners):
-        for b in planners[i + 1 :]:
-            joined = by_planner[a][list(OUTCOMES)].merge(
-                by_planner[b][list(OUTCOMES)],
-                how="inner",
-                left_index=True,
-                right_index=True,
-                suffixes=("_a", "_b"),
-            )
-            for outcome in OUTCOMES:
-                xa = joined[f"{outcome}_a"].astype(bool)
-                xb = joined[f"{outcome}_b"].astype(bool)
-                n = len(joined)
-                a_only, b_only = int((xa & ~xb).sum()), int((~xa & xb).sum())
-                rate_a = float(xa.mean()) if n else math.nan
-                rate_b = float(xb.mean()) if n else math.nan
-                rows.append(
-                    {
-                        "planner_a": a,
-                        "planner_b": b,
-                        "outcome": outcome,
-                        "n_pairs": n,
-                        "rate_a": rate_a,
-                        "rate_b": rate_b,
-                        "diff": rate_a - rate_b,
-                        "a_only": a_only,
-                        "b_only": b_only,
-                        "mcnemar_p": mcnemar_exact_p(a_only, b_only),
-                    }
-                )
-    return pd.DataFrame(rows, columns=COMPARISON_COLUMNS)
+#: rows counted at a time when the tables are computed from a whole ``runs.csv``
+CHUNK_ROWS = 50_000
 
 
 def write_statistics(out_dir: str | Path) -> tuple[Path, Path]:
@@ -339,7 +510,10 @@ def write_statistics(out_dir: str | Path) -> tuple[Path, Path]:
     else:
         planners = list(dict.fromkeys(runs["planner"]))
         bins = _bins_from_data(runs)
+    stats = RunningStatistics(planners, bins)
+    for start in range(0, len(runs), CHUNK_ROWS):
+        stats.add(runs.iloc[start : start + CHUNK_ROWS])
     summary_path, comparison_path = out / SUMMARY_CSV, out / COMPARISON_CSV
-    summarize(runs, planners, bins).to_csv(summary_path, index=False, na_rep="")
-    compare(runs, planners).to_csv(comparison_path, index=False, na_rep="")
+    stats.summary().to_csv(summary_path, index=False, na_rep="")
+    stats.comparison().to_csv(comparison_path, index=False, na_rep="")
     return summary_path, comparison_path
