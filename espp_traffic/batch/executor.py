@@ -539,7 +539,7 @@ def run_batch(
     existing = open_results_dir(out, spec, len(runs))
     skipped = sum(runs.index_of(rid) is not None for rid in existing)
     n_todo = len(runs) - skipped
-    todo = ((i, rs) for i, rs in runs if rs.run_id not in existing)
+    todo = runs.iter_missing(existing)
     if run_fn is None:
         run_fn = DEFAULT_RUN_FN  # read at call time; the workers import it themselves
     done = failed = 0

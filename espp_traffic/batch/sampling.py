@@ -54,7 +54,7 @@ import itertools
 import math
 import re
 import warnings
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Container, Iterator, Mapping, Sequence
 from statistics import NormalDist
 from typing import Any, overload
 
@@ -280,6 +280,18 @@ class BatchRuns(Sequence[tuple[int, RunSpec]]):
             chunk = self._scenario_runs(start, min(start + CHUNK_SCENARIOS, self.n_scenarios))
             yield from itertools.islice(chunk, skip, None)
             skip = 0
+
+    def iter_missing(self, done: Container[str]) -> Iterator[tuple[int, RunSpec]]:
+        """The runs whose ids are not in ``done``, in order (resume): a chunk of
+        scenarios whose runs are all done is passed over without being built."""
+        per_chunk = CHUNK_SCENARIOS
+        for start in range(0, self.n_scenarios, per_chunk):
+            stop = min(start + per_chunk, self.n_scenarios)
+            if all(run_id(i, p) in done for i in range(start, stop) for p in self.planners):
+                continue
+            for i, rs in self._scenario_runs(start, stop):
+                if rs.run_id not in done:
+                    yield i, rs
 
     # ------------------------------------------------------------------ run ids
 

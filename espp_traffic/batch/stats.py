@@ -348,10 +348,12 @@ class RunningStatistics:
         self._state = {p: _PlannerState(len(bins)) for p in self.planners}
         self._pos = {p: k for k, p in enumerate(self.planners)}
         npl = len(self.planners)
-        # [a][b][outcome]: pairs, a true, b true, a only, b only
-        self._pairs = [[[[0] * 5 for _ in OUTCOMES] for _ in range(npl)] for _ in range(npl)]
-        # scenario index -> {planner position: outcomes, or None for a row not ok}
-        self._open: dict[int, dict[int, tuple[bool, ...] | None]] = {}
+        # [a, b, outcome, (pairs, a true, b true, a only, b only)] of complete scenarios
+        self._pairs = np.zeros((npl, npl, len(OUTCOMES), 5), dtype=np.int64)
+        # rows of scenarios some planner's row has not come for yet: scenario index,
+        # planner position, outcome bits (bit o: OUTCOMES[o]) or -1 for a row not ok
+        empty = np.empty(0, dtype=np.int64)
+        self._open = (empty, empty, empty)
 
     def add(self, runs: pd.DataFrame) -> None:
         """Count ``runs`` (typed rows; a swept planner parameter is read from the
@@ -384,30 +386,18 @@ class RunningStatistics:
     def _pair(
         self, index: np.ndarray, planner: np.ndarray, ok: np.ndarray, outcomes: np.ndarray
     ) -> None:
-        npl = len(self.planners)
-        for i, p, is_ok, outs in zip(
-            index.tolist(), planner.tolist(), ok.tolist(), outcomes.tolist(), strict=True
-        ):
-            a = self._pos.get(p)
-            if a is None:
-                continue
-            seen = self._open.setdefault(i, {})
-            mine = tuple(outs) if is_ok else None
-            if mine is not None:
-                for b, theirs in seen.items():
-                    if theirs is None or b == a:
-                        continue
-                    lo, hi = (a, b) if a < b else (b, a)
-                    x_lo, x_hi = (mine, theirs) if a < b else (theirs, mine)
-                    for cell, xa, xb in zip(self._pairs[lo][hi], x_lo, x_hi, strict=True):
-                        cell[0] += 1
-                        cell[1] += xa
-                        cell[2] += xb
-                        cell[3] += xa and not xb
-                        cell[4] += xb and not xa
-            seen[a] = mine
-            if len(seen) == npl:
-                del self._open[i]
+        pos = np.array([self._pos.get(p, -1) for p in planner.tolist()], dtype=np.int64)
+        bits = np.where(ok, outcomes.astype(np.int64) @ (1 << np.arange(len(OUTCOMES))), -1)
+        keep = pos >= 0
+        held_index, held_pos, held_bits = self._open
+        index = np.concatenate([held_index, index.astype(np.int64)[keep]])
+        pos = np.concatenate([held_pos, pos[keep]])
+        bits = np.concatenate([held_bits, bits[keep]])
+        scenarios, matrix = _pair_matrix(index, pos, bits, len(self.planners))
+        complete = (matrix != _ABSENT).all(axis=1)
+        self._pairs += _pair_counts(matrix[complete])
+        held = np.isin(index, scenarios[~complete])
+        self._open = (index[held], pos[held], bits[held])
 
     def summary(self) -> pd.DataFrame:
         """One row per planner and group (see ``docs/results-schema.md``)."""
@@ -422,27 +412,31 @@ class RunningStatistics:
                     "bin_low": None,
                     "bin_high": None,
                 }
-                | _stats_row(state.all.counts, 0, values, None)
+                | _stats_row(state.all.counts, 0, values)
             )
             for g, coder in enumerate(self._coders):
                 counts = state.groups[g].counts
                 codes = _joined(state.codes[g], np.int64)
-                present = counts[:, 0] > 0
-                for label, lo, hi, code in coder.labelled(present):
+                order = np.argsort(codes, kind="stable")  # each bin's values contiguous
+                by_code = [v[order] for v in values]
+                sorted_codes = codes[order]
+                for label, lo, hi, code in coder.labelled(counts[:, 0] > 0):
+                    first, last = np.searchsorted(sorted_codes, [code, code + 1])
                     rows.append(
                         {"planner": planner, "group": coder.bins.name, "bin": label}
                         | {"bin_low": lo, "bin_high": hi}
-                        | _stats_row(counts, code, values, codes == code)
+                        | _stats_row(counts, code, [v[first:last] for v in by_code])
                     )
         return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
 
     def comparison(self) -> pd.DataFrame:
         """Paired comparison of every pair of planners on every outcome."""
+        pairs = self._pairs + _pair_counts(_pair_matrix(*self._open, len(self.planners))[1])
         rows = []
         for a_pos, a in enumerate(self.planners):
             for b_pos in range(a_pos + 1, len(self.planners)):
                 for o, outcome in enumerate(OUTCOMES):
-                    n, k_a, k_b, a_only, b_only = self._pairs[a_pos][b_pos][o]
+                    n, k_a, k_b, a_only, b_only = (int(v) for v in pairs[a_pos, b_pos, o])
                     rate_a = k_a / n if n else math.nan
                     rate_b = k_b / n if n else math.nan
                     rows.append(
@@ -462,24 +456,51 @@ class RunningStatistics:
         return pd.DataFrame(rows, columns=COMPARISON_COLUMNS)
 
 
+_ABSENT = -2
+
+
+def _pair_matrix(
+    index: np.ndarray, pos: np.ndarray, bits: np.ndarray, n_planners: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct scenario indices and, per scenario and planner, the row's outcome
+    bits (``-1``: not ok, ``_ABSENT``: no row)."""
+    scenarios, slot = np.unique(index, return_inverse=True)
+    matrix = np.full((len(scenarios), n_planners), _ABSENT, dtype=np.int64)
+    matrix[slot, pos] = bits
+    return scenarios, matrix
+
+
+def _pair_counts(matrix: np.ndarray) -> np.ndarray:
+    """Per planner pair ``a < b`` and outcome: runs paired (both ok), ``a`` true,
+    ``b`` true, ``a`` only, ``b`` only."""
+    npl = matrix.shape[1]
+    out = np.zeros((npl, npl, len(OUTCOMES), 5), dtype=np.int64)
+    ok = matrix >= 0
+    for a in range(npl):
+        for b in range(a + 1, npl):
+            both = ok[:, a] & ok[:, b]
+            for o in range(len(OUTCOMES)):
+                xa = both & ((matrix[:, a] >> o) & 1).astype(bool)
+                xb = both & ((matrix[:, b] >> o) & 1).astype(bool)
+                out[a, b, o] = (both.sum(), xa.sum(), xb.sum(), (xa & ~xb).sum(), (xb & ~xa).sum())
+    return out
+
+
 def _joined(parts: list[np.ndarray], dtype: Any = float) -> np.ndarray:
     return np.concatenate(parts) if parts else np.empty(0, dtype=dtype)
 
 
-def _stats_row(
-    counts: np.ndarray, code: int, values: list[np.ndarray], mask: np.ndarray | None
-) -> dict[str, Any]:
-    """A summary row's counts, rates, intervals and quantiles; ``mask`` picks the group's
-    ok rows out of the planner's ``values`` (``None``: all of them)."""
+def _stats_row(counts: np.ndarray, code: int, values: list[np.ndarray]) -> dict[str, Any]:
+    """A summary row: bin ``code``'s counts, rates and intervals, and the quantiles of
+    its ok rows' ``values`` (one array per metric, NaN where undefined)."""
     _, n, n_error, *ks = (int(v) for v in counts[code]) if code < len(counts) else (0,) * 5
     row: dict[str, Any] = {"n": n, "n_error": n_error}
     for outcome, k in zip(OUTCOMES, ks, strict=True):
         low, high = wilson_interval(k, n)
         row[f"{outcome}_rate"] = k / n if n else math.nan
         row[f"{outcome}_ci_low"], row[f"{outcome}_ci_high"] = low, high
-    for metric, all_values in zip(metric_columns(), values, strict=True):
-        sel = all_values if mask is None else all_values[mask]
-        sel = sel[~np.isnan(sel)]
+    for metric, group_values in zip(metric_columns(), values, strict=True):
+        sel = group_values[~np.isnan(group_values)]
         qs = np.quantile(sel, list(QUANTILES.values())) if len(sel) else [math.nan] * 3
         for q, v in zip(QUANTILES, qs, strict=True):
             row[f"{metric}_{q}"] = float(v)

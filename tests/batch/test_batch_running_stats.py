@@ -188,4 +188,4 @@ def test_completed_scenarios_are_not_held():
     manifest = json.loads((RESULTS / "traffic-study" / "manifest.json").read_text())
     stats = RunningStatistics(manifest["planners"], _bins_from_manifest(manifest))
     stats.add(runs)
-    assert stats._open == {}  # every scenario has all four planners' rows
+    assert len(stats._open[0]) == 0  # every scenario has all four planners' rows

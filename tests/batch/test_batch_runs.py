@@ -187,6 +187,15 @@ def test_iteration_across_chunks_and_from_an_offset():
     assert runs[CHUNK_SCENARIOS * 2 : CHUNK_SCENARIOS * 2 + 3] == ref[2 * CHUNK_SCENARIOS :][:3]
 
 
+def test_iter_missing_builds_only_what_resume_needs():
+    spec = load_spec("traffic-study")
+    ref = reference_expand(spec)
+    runs = BatchRuns(spec)
+    done = {rs.run_id for k, (_, rs) in enumerate(ref) if k % 7 and k < 3900}
+    assert list(runs.iter_missing(done)) == [r for r in ref if r[1].run_id not in done]
+    assert list(runs.iter_missing({rs.run_id for _, rs in ref})) == []
+
+
 # ----------------------------------------------------------------- run ids
 
 
