@@ -84,3 +84,35 @@ def test_dask_task_errors_are_rows(tmp_path, cluster):
     )
     rows = {r["run_id"]: r for r in read_rows(tmp_path)}
     assert out.failed == 1 and rows["s00000-cpf_cs"]["error"] == "RuntimeError: solver exploded"
+
+
+def test_the_dask_client_holds_a_window_of_runs_not_the_batch(cluster):
+    from espp_traffic.batch.executor import _run_dask
+    from espp_traffic.batch.sampling import BatchRuns
+
+    spec = BatchSpec(
+        name="dask-window",
+        planners=["cpf_cs", "espp_apf"],
+        sampling={"method": "sobol", "n": 20},
+        scenario={"ego_speed_mps": {"dist": "uniform", "low": 20, "high": 35}},
+        traces="none",
+    )
+    pulled = 0
+
+    def stream():
+        nonlocal pulled
+        for run in BatchRuns(spec):
+            pulled += 1
+            yield run
+
+    held = []
+    done = []
+
+    def on_record(record):
+        done.append(record.row["run_id"])
+        held.append(pulled - len(done))
+
+    _run_dask(stream(), cluster.scheduler_address, spec, fake_run, on_record, None)
+    assert sorted(done) == sorted(rs.run_id for _, rs in BatchRuns(spec))
+    window = 2 * 2  # twice the cluster's threads
+    assert max(held) <= window  # built as submitted, never the 40 runs at once
