@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import gc
 import importlib.util
 import json
 import math
@@ -113,16 +114,16 @@ def synthesise(out: Path, n_runs: int) -> None:
 
 def _frame(n_runs: int) -> Any:
     """The typed rows of ``n_runs`` runs in memory, tiled from the committed study."""
-    import pandas as pd
+    import numpy as np
 
     from espp_traffic.batch.sink import read_runs
     from espp_traffic.batch.stats import _with_planner_param_columns
 
     base = _with_planner_param_columns(read_runs(STUDY))
-    reps = math.ceil(n_runs / len(base))
-    frame = pd.concat([base] * reps, ignore_index=True).iloc[:n_runs].copy()
+    rows = np.arange(n_runs)
+    frame = base.take(rows % len(base)).reset_index(drop=True)  # one copy, no larger transient
     per = len(base) // 4
-    block = frame.index.to_numpy() // len(base)
+    block = rows // len(base)
     frame["scenario_index"] = frame["scenario_index"].to_numpy() + block * per
     pairs = zip(frame["scenario_index"], frame["planner"], strict=True)
     frame["run_id"] = [f"s{i:05d}-{p}" for i, p in pairs]
@@ -165,6 +166,7 @@ def case(name: str, n_runs: int, folder: Path | None, before: Path | None) -> di
         frame = _frame(n_runs)
         manifest = json.loads((STUDY / "manifest.json").read_text(encoding="utf-8"))
         manifest["spec"] = json.loads(spec.model_dump_json())
+        gc.collect()
         base = _rss_mb()
         t0 = time.perf_counter()
         if name == "stats":
@@ -329,6 +331,7 @@ def _table(report: dict[str, Any]) -> str:
             "",
             "## Dask",
             "",
+            f"Load average before: {report.get('dask_load_before', report['load_before'])}. "
             f"{d['runs']} harness runs ({d['failed']} failed) on a LocalCluster of 4 worker "
             f"processes: {d['wall_s']:.1f} s wall, {d['sum_run_s']:.1f} s of runs; overhead "
             f"per run {d['overhead_per_run_ms']:.2f} ms (wall x 4 workers less the runs' own "
@@ -359,6 +362,13 @@ def main() -> int:
         return 0
     sizes = [int(s) for s in args.sizes.split(",")]
     wanted = [c for c in args.cases.split(",") if c]
+    if not wanted and args.dask:  # the Dask case alone, added to the last report
+        report = json.loads((RESULTS / "scale.json").read_text(encoding="utf-8"))
+        report["dask_load_before"] = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+        report["dask"] = dask_case(2000)
+        report["notes"], report["verdicts"], report["not_yet"] = _verdicts(report)
+        _write(report)
+        return 0
     before_file = None
     if args.before:
         text = subprocess.run(
@@ -403,10 +413,14 @@ def main() -> int:
     report["load_after"] = ", ".join(f"{x:.2f}" for x in os.getloadavg())
     report["reader_max"] = args.reader_max
     report["notes"], report["verdicts"], report["not_yet"] = _verdicts(report)
+    _write(report)
+    return 0
+
+
+def _write(report: dict[str, Any]) -> None:
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "scale.json").write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
     (RESULTS / "scale.md").write_text(_table(report), encoding="utf-8")
-    return 0
 
 
 def _verdicts(report: dict[str, Any]) -> tuple[dict[str, str], list[dict[str, str]], list[str]]:

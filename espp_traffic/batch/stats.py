@@ -60,6 +60,8 @@ from espp_traffic.batch.spec import (
 from espp_traffic.schema import metric_columns
 
 Z_95 = 1.959964
+#: the largest smaller discordant count for which McNemar's p is summed exactly
+MCNEMAR_EXACT_MAX = 5_000
 N_BINS = 5
 QUANTILES = {"p05": 0.05, "p50": 0.50, "p95": 0.95}
 #: ``summary.csv`` group of a swept planner parameter: this prefix and its name
@@ -141,7 +143,12 @@ def mcnemar_exact_p(a_only: int, b_only: int) -> float:
 
     .. math::  p = \\min\\Big(1,\\; 2 \\sum_{i=0}^{\\min(a, b)} \\binom{m}{i} 2^{-m}\\Big),
 
-    computed in exact rational arithmetic; ``1.0`` when ``m = 0``.
+    computed in exact rational arithmetic while ``min(a, b) <=``
+    :data:`MCNEMAR_EXACT_MAX` (the binomial terms by their recurrence, each
+    step one big-integer product), and above that as ``2 * bdtr(min(a, b), m,
+    1/2)`` (``scipy.special.bdtr``, the regularised incomplete beta function,
+    relative error about 1e-13), where the exact sum would take seconds; ``1.0``
+    when ``m = 0``.
     """
     for name, v in (("a_only", a_only), ("b_only", b_only)):
         if isinstance(v, bool) or int(v) != v or v < 0:
@@ -150,7 +157,15 @@ def mcnemar_exact_p(a_only: int, b_only: int) -> float:
     m = a + b
     if m == 0:
         return 1.0
-    tail = sum(math.comb(m, i) for i in range(min(a, b) + 1))
+    k = min(a, b)
+    if k > MCNEMAR_EXACT_MAX:
+        from scipy.special import bdtr
+
+        return float(min(1.0, 2.0 * float(bdtr(k, m, 0.5))))
+    term = tail = 1  # binom(m, 0)
+    for i in range(k):
+        term = term * (m - i) // (i + 1)  # binom(m, i + 1), exact
+        tail += term
     return float(min(Fraction(1), Fraction(2 * tail, 2**m)))
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import shutil
+from fractions import Fraction
 from pathlib import Path
 from typing import Annotated
 
@@ -16,6 +17,7 @@ from scipy.stats import binomtest
 from espp_traffic.batch.sink import RunsWriter, open_results_dir
 from espp_traffic.batch.spec import BatchSpec
 from espp_traffic.batch.stats import (
+    MCNEMAR_EXACT_MAX,
     Z_95,
     mcnemar_exact_p,
     wilson_interval,
@@ -93,6 +95,21 @@ def test_mcnemar_by_hand(a, b, p):
 @pytest.mark.parametrize(("a", "b"), [(4, 17), (30, 44), (0, 1), (120, 150)])
 def test_mcnemar_matches_a_binomial_test(a, b):
     expected = binomtest(min(a, b), a + b, 0.5).pvalue
+    assert mcnemar_exact_p(a, b) == pytest.approx(expected, rel=1e-9)
+
+
+@pytest.mark.parametrize(("a", "b"), [(0, 7), (3, 40), (150, 180), (999, 1003)])
+def test_mcnemar_exact_sum_is_the_sum_of_binomials(a, b):
+    # independent answer: the definition, term by term with math.comb
+    m = a + b
+    tail = sum(math.comb(m, i) for i in range(min(a, b) + 1))
+    assert mcnemar_exact_p(a, b) == float(min(Fraction(1), Fraction(2 * tail, 2**m)))
+
+
+@pytest.mark.parametrize(("a", "b"), [(5_001, 5_400), (20_000, 21_000), (60_000, 61_000)])
+def test_mcnemar_beyond_the_exact_range_is_the_binomial_test(a, b):
+    assert min(a, b) > MCNEMAR_EXACT_MAX
+    expected = min(1.0, binomtest(min(a, b), a + b, 0.5).pvalue)
     assert mcnemar_exact_p(a, b) == pytest.approx(expected, rel=1e-9)
 
 
