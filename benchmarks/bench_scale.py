@@ -337,7 +337,11 @@ def _table(report: dict[str, Any]) -> str:
             f"{d['runs']} harness runs ({d['failed']} failed) on a LocalCluster of 4 worker "
             f"processes: {d['wall_s']:.1f} s wall, {d['sum_run_s']:.1f} s of runs; overhead "
             f"per run {d['overhead_per_run_ms']:.2f} ms (wall x 4 workers less the runs' own "
-            "time, per run; target <= 2 ms).",
+            "time, per run; target <= 2 ms). On 2 cores the 4 worker processes share the "
+            "CPU with each other and with other processes (the load above), so this is an upper "
+            "bound on the scheduler's own cost, not an isolated figure: it also holds the end "
+            "of the batch, when workers idle as the window drains, and the client handling "
+            "each result in this process.",
         ]
     return "\n".join(lines) + "\n"
 
