@@ -522,14 +522,13 @@ def _verdicts(report: dict[str, Any]) -> tuple[dict[str, str], list[dict[str, st
             }
         )
     not_yet = [
-        "The dashboard at scale (page size and build time): the dashboard is being changed "
-        "in another line of work now; not measured here.",
-        "The columnar store (Parquet/DuckDB with a run index): not built yet, for the same "
-        "reason; the resume scan and write_statistics above still read runs.csv through "
+        "The dashboard at scale (page size and build time): not aggregated for scale yet "
+        "(it still embeds every run's row); not measured here.",
+        "The columnar store (Parquet/DuckDB with a run index): not built yet; the resume "
+        "scan and write_statistics above still read runs.csv through "
         "sink.read_rows/read_runs, which hold every row.",
-        "The service at scale (paginated /runs, job status from running counts, its trace "
-        "lookup): being changed in another line of work now; the lookup above is "
-        "BatchRuns' own (what replay uses).",
+        "The service at scale (paginated /runs, job status from running counts): not built "
+        "yet; the lookup above is BatchRuns' own (what replay uses).",
     ]
     return notes, verdicts, not_yet
 

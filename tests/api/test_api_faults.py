@@ -14,7 +14,8 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from api_server import REPO, Server, fill, free_port, small_tmpfs, sse_events, wait_for
+from api_server import REPO, Server, free_port, sse_events, wait_for
+from fault_fs import fill, small_tmpfs
 
 from api.store import JobStore
 from espp_traffic.batch import expand, parse_spec

@@ -16,7 +16,8 @@ import sys
 from pathlib import Path
 
 import pytest
-from batch_fakes import comparable_rows, fake_run, fill, small_tmpfs
+from batch_fakes import comparable_rows, fake_run
+from fault_fs import fill, small_tmpfs
 
 from espp_traffic.batch import read_runs, write_statistics
 from espp_traffic.batch.executor import run_batch

@@ -125,7 +125,7 @@ def random_spec(rng: random.Random, method: str) -> BatchSpec:
     planner_params: dict[str, Any] = {}
     if rng.random() < 0.5:
         planner_params["w1"] = (
-            [0.5, 0.9] if method == "grid" else {"dist": "uniform", "low": 0, "high": 2}
+            [0.5, 0.9] if method == "grid" else {"dist": "uniform", "low": 0.5, "high": 1.0}
         )
     sampling = {"method": method} | ({} if method == "grid" else {"n": rng.randint(1, 60)})
     planners = rng.sample(["cpf_cs", "apf_fb", "apf_no_lr", "espp_apf"], rng.randint(1, 4))
@@ -274,7 +274,7 @@ def sobol_spec(n: int, seed: int = 7) -> BatchSpec:
                 "vehicle": ["sedan", "suv", "truck"],
                 "gap_m": 5.0,
             },
-            "planner_params": {"w1": {"dist": "uniform", "low": 0.0, "high": 2.0}},
+            "planner_params": {"w1": {"dist": "uniform", "low": 0.5, "high": 1.0}},
         }
     )
 
@@ -294,7 +294,7 @@ def test_sobol_points_are_scipys_scrambled_sobol_through_the_inverse_cdfs():
     # dimensions: ego_speed_mps, mu, vehicle (ScenarioParams order), then w1
     assert [s.ego_speed_mps for s in scen] == [20.0 + x * 15.0 for x in u[:, 0]]
     assert [s.vehicle for s in scen] == [["sedan", "suv", "truck"][int(x * 3)] for x in u[:, 2]]
-    assert [s.planner_params["w1"] for s in scen] == [x * 2.0 for x in u[:, 3]]
+    assert [s.planner_params["w1"] for s in scen] == [0.5 + x * 0.5 for x in u[:, 3]]
     phi = NormalDist()
     a, b = phi.cdf(-2.0), phi.cdf(3.0)
     assert [s.mu for s in scen] == pytest.approx(
