@@ -23,13 +23,6 @@ from espp_traffic.schema import RunResult, RunSpec, scenario_columns
 from espp_traffic.vehicle.params import vehicle_params
 from espp_traffic.world import World
 
-WALL_CLOCK_COLUMNS = (
-    "wall_s",
-    "planner_step_p50_ms",
-    "planner_step_p99_ms",
-    "planner_step_max_ms",
-)
-
 
 @dataclass(slots=True)
 class RunOutput:

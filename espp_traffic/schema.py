@@ -206,6 +206,13 @@ class RunResult(BaseModel):
         return list(cls.model_fields)
 
 
+#: Columns that measure the computer rather than the run: left out of every replay
+#: and reproducibility comparison.
+WALL_CLOCK_COLUMNS = tuple(
+    c for c in RunResult.model_fields if c == "wall_s" or c.startswith("planner_step_")
+)
+
+
 def metric_columns(model: type[BaseModel] | None = None) -> list[str]:
     """The fields of ``model`` (default ``RunResult``) marked :class:`Metric`, in rank
     order.

@@ -32,11 +32,10 @@ from espp_traffic.batch.sink import (
     read_manifest,
     read_rows,
     stored_columns,
-    wall_clock_columns,
     write_trace,
 )
 from espp_traffic.batch.spec import BatchSpec, parse_spec
-from espp_traffic.schema import LATER_COLUMNS, RunSpec
+from espp_traffic.schema import LATER_COLUMNS, WALL_CLOCK_COLUMNS, RunSpec
 
 #: The stored value of a column the stored file does not have (and should).
 MISSING = "<no such column>"
@@ -124,7 +123,7 @@ class ResultsFolder:
         index, rs = self.runs[run_id]
         done = rerun(rs, trace_path, scenario_index=index, run_fn=run_fn)
         new = format_row(done.row)
-        skip = set(wall_clock_columns())
+        skip = set(WALL_CLOCK_COLUMNS)
         unchecked = tuple(c for c in LATER_COLUMNS if c not in self.columns)
         # a column the stored file lacks is a difference, unless it is a later one
         diffs = {

@@ -180,11 +180,6 @@ def write_atomic(path: Path, data: str | bytes) -> Path:
     return path
 
 
-def wall_clock_columns() -> list[str]:
-    """Columns that measure the computer rather than the run (excluded from replay checks)."""
-    return [c for c in RunResult.columns() if c == "wall_s" or c.startswith("planner_step_")]
-
-
 def format_value(value: Any) -> str:
     """One CSV field: ``repr`` for floats (exact round trip), empty for ``None``."""
     if value is None:

@@ -98,9 +98,10 @@ def failing_run(spec: RunSpec, *, trace: bool = False) -> FakeOutput:
 
 def comparable_rows(out_dir) -> dict[str, dict[str, str]]:
     """``runs.csv`` keyed by run id, without the wall-clock columns."""
-    from espp_traffic.batch.sink import read_rows, wall_clock_columns
+    from espp_traffic.batch.sink import read_rows
+    from espp_traffic.schema import WALL_CLOCK_COLUMNS
 
-    skip = set(wall_clock_columns())
+    skip = set(WALL_CLOCK_COLUMNS)
     rows = read_rows(out_dir)
     keyed = {r["run_id"]: {k: v for k, v in r.items() if k not in skip} for r in rows}
     assert len(keyed) == len(rows), "duplicate run ids in runs.csv"

@@ -18,8 +18,9 @@ from batch_fakes import comparable_rows, fake_run
 from espp_traffic.batch import executor
 from espp_traffic.batch.executor import execute_run, is_failure, run_batch
 from espp_traffic.batch.sampling import expand
-from espp_traffic.batch.sink import file_columns, format_row, read_rows, wall_clock_columns
+from espp_traffic.batch.sink import file_columns, format_row, read_rows
 from espp_traffic.batch.spec import BatchSpec, spec_hash
+from espp_traffic.schema import WALL_CLOCK_COLUMNS
 
 HERE = Path(__file__).parent
 PLANNERS = ["cpf_cs", "apf_fb", "espp_apf"]
@@ -34,7 +35,7 @@ def grid_spec(n_speeds=4, **kw):
 
 def expected_rows(spec):
     """The rows computed in this process, one run at a time (the independent answer)."""
-    skip = set(wall_clock_columns())
+    skip = set(WALL_CLOCK_COLUMNS)
     out = {}
     for i, rs in expand(spec):
         row = format_row(fake_run(rs).result.model_dump() | {"scenario_index": i})

@@ -24,7 +24,7 @@ from espp_traffic.planning import registry as reg
 from espp_traffic.planning.espp import REGION_S2, REGION_S3, classify_regions, stop_band_m
 from espp_traffic.road import Road
 from espp_traffic.runner import run_one
-from espp_traffic.schema import RunSpec, ScenarioParams
+from espp_traffic.schema import WALL_CLOCK_COLUMNS, RunSpec, ScenarioParams
 from espp_traffic.types import Command, EgoState, Longitudinal, ObstacleState
 from espp_traffic.vehicle.params import VehicleParams
 
@@ -100,7 +100,7 @@ def _lane_keep_brake_class() -> type:
     return LaneKeepBrake
 
 
-_WALL_CLOCK = {"wall_s", "planner_step_p50_ms", "planner_step_p99_ms", "planner_step_max_ms"}
+_WALL_CLOCK = set(WALL_CLOCK_COLUMNS)
 
 
 def _run_user_planner(name: str):

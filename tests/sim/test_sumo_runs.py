@@ -2,8 +2,8 @@
 
 import pytest
 
-from espp_traffic.runner import WALL_CLOCK_COLUMNS, run_one
-from espp_traffic.schema import RunSpec, ScenarioParams
+from espp_traffic.runner import run_one
+from espp_traffic.schema import WALL_CLOCK_COLUMNS, RunSpec, ScenarioParams
 from espp_traffic.sim.network import NETS_DIR
 
 pytestmark = pytest.mark.sumo
