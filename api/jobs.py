@@ -72,7 +72,7 @@ from typing import Any
 from api.core.config import Settings
 from api.datadir import describe_fault
 from api.store import JobRecord, JobStore
-from espp_traffic.batch.sink import read_runs, repair_runs
+from espp_traffic.batch.sink import repair_runs, status_counts
 from espp_traffic.batch.spec import BatchSpec, parse_spec
 
 log = logging.getLogger("espp_traffic.api")
@@ -105,18 +105,6 @@ def count_runs(spec: BatchSpec) -> int:
 def job_dir(settings: Settings, job_id: str) -> Path:
     """``DATA/jobs/<id>/``: the job's results folder (the batch layer's files)."""
     return settings.jobs_dir / job_id
-
-
-def count_rows(out_dir: Path) -> tuple[int, int]:
-    """``(runs, runs with status = error)`` of ``out_dir/runs.csv`` (0, 0 when absent).
-
-    Raises
-    ------
-    ValueError
-        When the batch layer's reader refuses the file.
-    """
-    runs = read_runs(out_dir)
-    return len(runs), int((runs["status"] != "ok").sum())
 
 
 def _default_run_batch() -> RunBatch:
@@ -342,7 +330,7 @@ class JobRunner:
             spec = parse_spec(job.spec, f"job {job.id}")
             out.mkdir(parents=True, exist_ok=True)
             repair_runs(out)  # a resumed job: torn or invalid rows are dropped and rerun
-            done0, failed_before = count_rows(out)
+            done0, failed_before = status_counts(out)
             self.store.update_progress(
                 job.id, done=done0, failed=failed_before, elapsed_s=job.elapsed_s
             )
@@ -360,7 +348,7 @@ class JobRunner:
             log.exception("job %s failed", job.id)
             error = (self._set_fault(exc, out) or f"{type(exc).__name__}: {exc}")[:2000]
         try:
-            done, failed = count_rows(out) if out.is_dir() else (0, 0)
+            done, failed = status_counts(out) if out.is_dir() else (0, 0)
         except (ValueError, OSError) as exc:  # runs.csv unreadable: the job cannot be counted
             done, failed = 0, 0
             error = error or f"{type(exc).__name__}: {exc}"[:2000]

@@ -272,14 +272,7 @@ def _register_in_worker(registered: list[tuple[str, str, str, bytes]]) -> None:
     import cloudpickle
 
     for module, attr, name, blob in registered:
-        if module == "espp_traffic.planning.registry":
-            from espp_traffic.planning import registry as planning_registry
-
-            registry: Any = getattr(planning_registry, attr)
-        else:
-            from espp_traffic.sim.cutins import registry as cutin_registry
-
-            registry = getattr(cutin_registry, attr)
+        registry: Any = getattr(importlib.import_module(module), attr)
         registry.register(name, cloudpickle.loads(blob), replace=True)
 
 

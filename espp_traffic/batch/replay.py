@@ -108,9 +108,7 @@ class ResultsFolder:
         manifest = read_manifest(out)
         spec = parse_spec(manifest["spec"], f"{out}/manifest.json")
         runs = BatchRuns(spec).by_id
-        rows: dict[str, dict[str, str]] = {}
-        for row in read_rows(out):
-            rows.setdefault(row["run_id"], row)  # the first row of a run id counts
+        rows = {row["run_id"]: row for row in read_rows(out)}  # one row per run id
         return cls(out, spec, runs, rows, stored_columns(out))
 
     def replay(self, run_id: str, trace_path: Path, *, run_fn: RunFnRef | None = None) -> Replay:

@@ -695,6 +695,13 @@ def read_rows(out_dir: Path) -> list[dict[str, str]]:
     return _read_checked(Path(out_dir))[0]
 
 
+def status_counts(out_dir: Path) -> tuple[int, int]:
+    """``(rows, rows with status = error)`` of ``out_dir/runs.csv`` (0, 0 when absent),
+    read as :func:`read_runs` reads it (a ``ValueError`` when it refuses the file)."""
+    rows = read_rows(out_dir)
+    return len(rows), sum(row["status"] != "ok" for row in rows)
+
+
 def read_runs(out_dir: Path) -> pd.DataFrame:
     """``runs.csv`` as a typed DataFrame, one row per run id, in file order.
 

@@ -156,14 +156,6 @@ class TerminalProgress:
             self._bar = None
 
 
-def failed_runs(out_dir: Path) -> tuple[int, int]:
-    """``(rows, rows with status = error)`` of ``out_dir/runs.csv``, every session."""
-    from espp_traffic.batch.sink import read_runs
-
-    runs = read_runs(out_dir)
-    return len(runs), int((runs["status"] != "ok").sum())
-
-
 def exit_code(rows: int, failed: int) -> int:
     """0: no error rows; 1: some; 3: every row is an error."""
     if failed == 0:
@@ -215,6 +207,7 @@ def _dashboard_builder() -> Callable[[Path, Path], Any]:
 def main(args: argparse.Namespace) -> int:
     """Run, write the statistics, print the summary."""
     from espp_traffic.batch.executor import run_batch
+    from espp_traffic.batch.sink import RUNS_CSV, status_counts
     from espp_traffic.batch.spec import load_spec
     from espp_traffic.batch.stats import write_statistics
 
@@ -236,7 +229,7 @@ def main(args: argparse.Namespace) -> int:
     finally:
         if reporter is not None:
             reporter.finish()
-    if not (out / "runs.csv").is_file():
+    if not (out / RUNS_CSV).is_file():
         return EXIT_INTERRUPTED if interrupted else EXIT_OK
     write_statistics(out)
     if interrupted:
@@ -253,7 +246,7 @@ def main(args: argparse.Namespace) -> int:
         print(f"wrote {target}")
     if interrupted:
         return EXIT_INTERRUPTED
-    rows, failed = failed_runs(out)
+    rows, failed = status_counts(out)
     if failed:
         print(
             f"{failed} of {rows} runs ended in an error (status = error; the error column "

@@ -13,12 +13,12 @@ from api_fakes import quick_run
 from pydantic import ValidationError
 
 from api.core.config import Settings
-from api.jobs import JobRunner, count_rows, count_runs, job_dir
+from api.jobs import JobRunner, count_runs, job_dir
 from api.results import runs_records
 from api.store import IdempotencyConflict, JobStore, QueueFull
 from espp_traffic.batch import expand, load_spec, parse_spec, spec_hash
 from espp_traffic.batch.executor import Progress, execute_run
-from espp_traffic.batch.sink import RunsWriter, open_results_dir
+from espp_traffic.batch.sink import RunsWriter, open_results_dir, status_counts
 
 
 def _spec(**extra: Any) -> dict:
@@ -208,7 +208,7 @@ def test_runner_success_writes_statistics(tmp_path: Path) -> None:
     after = store.get(job.id)
     assert after is not None and (after.runs_done, after.runs_failed, after.error) == (4, 0, None)
     assert (job_dir(s, job.id) / "summary.csv").is_file()
-    assert count_rows(job_dir(s, job.id)) == (4, 0)
+    assert status_counts(job_dir(s, job.id)) == (4, 0)
     assert {r["run_id"] for r in runs_records(s, after)} == {
         rs.run_id for _, rs in expand(parse_spec(job.spec))
     }
@@ -277,7 +277,7 @@ def test_runner_cancel_and_drain_then_resume(tmp_path: Path) -> None:
     batch.stop_after = None
     other = _submit(store, _spec(name="d", scenario={"ego_speed_mps": [20.0, 30.0]}))
     assert runner.run_job(other) == "succeeded"
-    assert count_rows(job_dir(s, other.id)) == (4, 0)
+    assert status_counts(job_dir(s, other.id)) == (4, 0)
 
 
 def test_a_resumed_job_with_a_row_torn_in_the_middle_reruns_it(tmp_path: Path) -> None:

@@ -15,7 +15,6 @@ from typing import Any
 import pandas as pd
 import pytest
 
-from api.jobs import count_rows
 from dashboards.build import load_results
 from espp_traffic.batch import expand, read_runs, write_statistics
 from espp_traffic.batch.sink import (
@@ -25,6 +24,7 @@ from espp_traffic.batch.sink import (
     read_rows,
     record_check,
     runs_columns,
+    status_counts,
 )
 from espp_traffic.batch.spec import BatchSpec
 from espp_traffic.schema import RunResult, scenario_columns
@@ -104,7 +104,7 @@ def test_a_duplicated_run_id_reads_as_its_first_row_everywhere(tmp_path: Path) -
     assert data.runs["run_id"] == list(RUNS)
     assert data.runs["collision"][0] is False and data.stale == []
 
-    assert count_rows(out) == (4, 0)
+    assert status_counts(out) == (4, 0)
     assert open_results_dir(out, SPEC, len(RUNS)) == set(RUNS)
     assert [r["run_id"] for r in read_rows(out)] == list(RUNS)
 
@@ -126,7 +126,7 @@ def test_a_bad_cell_is_refused_by_every_reader_naming_run_and_column(
     out = write_folder(tmp_path / "r", four_rows())
     edit_cell(out, "s00001-cpf_cs", column, text)
     message = rf"runs\.csv: run s00001-cpf_cs, column {column}: '{text}' is not {expected}"
-    for reader in (read_runs, write_statistics, load_results, count_rows, read_rows):
+    for reader in (read_runs, write_statistics, load_results, status_counts, read_rows):
         with pytest.raises(ValueError, match=message):
             reader(out)
     assert not (out / "summary.csv").exists()
@@ -196,7 +196,7 @@ def test_a_half_written_last_line_is_not_a_row(tmp_path: Path) -> None:
     with (out / "runs.csv").open("a", encoding="utf-8") as fh:
         fh.write("s00009-cpf_cs,cpf_cs,12")  # killed in the middle of a write
     assert list(read_runs(out)["run_id"]) == list(RUNS)
-    assert count_rows(out) == (4, 0)
+    assert status_counts(out) == (4, 0)
 
 
 def test_no_file_and_an_empty_file_are_no_runs(tmp_path: Path) -> None:
