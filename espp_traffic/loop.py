@@ -114,8 +114,9 @@ class Action:
 class LoopStep:
     """One control step as the observers see it.
 
-    ``ego``, ``ego_box`` (the ego's body), ``obstacles`` and ``cutin`` (a copy of
-    the world's cut-in state) are taken at ``t_s``, before the planner runs.
+    ``ego``, ``ego_box`` (the ego's body), ``obstacles`` with their oriented boxes
+    ``obstacle_boxes`` and ``cutin`` (a copy of the world's cut-in state) are taken
+    at ``t_s``, before the planner runs.
     ``contact`` is the index in ``obstacles`` of the first vehicle whose box
     overlaps the ego's body (None: no contact). ``end_reason`` is set on the
     last step only; ``action`` is None on the last step only.
@@ -127,6 +128,7 @@ class LoopStep:
     ego: EgoState
     ego_box: Box
     obstacles: tuple[ObstacleState, ...]
+    obstacle_boxes: tuple[Box, ...]
     contact: int | None
     cutin: CutinInfo
     end_reason: EndReason | None
@@ -414,7 +416,7 @@ class Proximity:
             if i == step.contact:
                 self._min_dist = 0.0
                 break
-            ob = _obstacle_box(o)
+            ob = step.obstacle_boxes[i]
             dx, dy = ob.x_m - ego_box.x_m, ob.y_m - ego_box.y_m
             reach = ob.circumradius_m + ego_box.circumradius_m
             if dx * dx + dy * dy < (reach + self._min_dist) ** 2:
@@ -549,13 +551,13 @@ def default_observers(world: World, plant: Plant) -> list[Observer]:
 
 def _step_facts(
     ego: EgoState, obstacles: Sequence[ObstacleState], p: VehicleParams
-) -> tuple[Box, int | None]:
-    """The ego's body box and the index of the first obstacle it overlaps."""
+) -> tuple[Box, tuple[Box, ...], int | None]:
+    """The ego's body box, every obstacle's box, and the index of the first obstacle
+    the ego overlaps."""
     ego_box = body_box(ego.x_m, ego.y_m, ego.heading_rad, p.lf_m, p.lr_m, p.length_m, p.width_m)
-    for i, o in enumerate(obstacles):
-        if overlap(ego_box, _obstacle_box(o)):
-            return ego_box, i
-    return ego_box, None
+    boxes = tuple(_obstacle_box(o) for o in obstacles)
+    contact = next((i for i, b in enumerate(boxes) if overlap(ego_box, b)), None)
+    return ego_box, boxes, contact
 
 
 def run_closed_loop(
@@ -588,7 +590,7 @@ def run_closed_loop(
         t = k * ts
         obstacles = tuple(world.obstacles(t))
         info = copy.copy(world.cutin())
-        ego_box, contact = _step_facts(ego, obstacles, ego_params)
+        ego_box, boxes, contact = _step_facts(ego, obstacles, ego_params)
         end = ending.check(t, ego, contact, info)
         action: Action | None = None
         if end is None:
@@ -599,7 +601,7 @@ def run_closed_loop(
             ego_after = plant.ego_state()
             world.advance((k + 1) * ts, ego_after)
             action = Action(cmd, planner.last_record, compute_ms, ego_after)
-        step = LoopStep(k, t, ts, ego, ego_box, obstacles, contact, info, end, action)
+        step = LoopStep(k, t, ts, ego, ego_box, obstacles, boxes, contact, info, end, action)
         for observer in watching:
             observer.update(step)
         if action is None:

@@ -106,6 +106,7 @@ import scipy.sparse as sp
 from espp_traffic.control.lateral_model import (
     N_LATERAL_STATES,
     LateralState,
+    _positive,
     discrete_lateral_model,
     free_and_step_responses,
 )
@@ -134,11 +135,6 @@ sampling time, and the period of the closed loop that runs a planner."""
 # Output channels bounded in (30f), in state order: Y, beta, psi, yaw rate.
 _N_X = N_LATERAL_STATES
 _IY, _IPSI, _IR = int(LateralState.Y), int(LateralState.PSI), int(LateralState.R)
-
-
-def _positive(name: str, value: float) -> None:
-    if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-        raise ValueError(f"{name}: must be a positive finite number, got {value!r}")
 
 
 def _non_negative(name: str, value: float) -> None:

@@ -242,10 +242,6 @@ class SumoWorld:
             cmd += ["--fcd-output", str(opt.replay_dir / REPLAY_FCD)]
         return cmd + list(opt.sumo_args)
 
-    def ego_front_x_m(self, ego: EgoState) -> float:
-        """Planner ``x`` of the ego's front bumper (from its CG state)."""
-        return ego_front_x_m(ego, self.ego_params)
-
     def _record_collisions(self) -> None:
         for c in self.connection.simulation.getCollisions():
             key = (c.collider, c.victim)
