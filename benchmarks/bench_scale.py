@@ -438,7 +438,7 @@ def _verdicts(report: dict[str, Any]) -> tuple[dict[str, str], list[dict[str, st
         "stats": "<= 20 s, <= 1 GB",
         "stats_before": "(the code this replaced)",
         "write_statistics": "<= 20 s, <= 1 GB (includes the reader)",
-        "lookup": "unknown id <= 50 ms",
+        "lookup": "(the slower of a known and an unknown id) unknown id <= 50 ms",
     }
     verdicts = []
 
@@ -494,7 +494,7 @@ def _verdicts(report: dict[str, Any]) -> tuple[dict[str, str], list[dict[str, st
             )
     if big in res.get("stats", {}):
         s = res["stats"][big]
-        add("statistics <= 20 s, <= 1 GB", s["seconds"], s["above_base_mb"], 20.0, 1000.0)
+        add("statistics <= 20 s, <= 1 GB", s["seconds"], s["peak_mb"], 20.0, 1000.0)
     if big in res.get("write_statistics", {}):
         s = res["write_statistics"][big]
         add(
