@@ -86,29 +86,12 @@ PROBE_FILE = ".write-probe"
 
 
 def count_runs(spec: BatchSpec) -> int:
-    """Number of runs ``spec`` expands into, without expanding it.
+    """Number of runs ``spec`` expands into, without expanding it:
+    ``len(BatchRuns(spec))`` (:class:`espp_traffic.batch.sampling.BatchRuns`, the
+    batch layer's own count; the references run like planners)."""
+    from espp_traffic.batch.sampling import BatchRuns
 
-    ``grid``: the product of the lengths of the list-valued entries (scenario
-    and planner parameters) times the number of planners; ``random``/``lhs``/``sobol``:
-    ``sampling.n`` times the number of planners; ``saltelli``: its design's scenarios
-    (:func:`~espp_traffic.batch.spec.saltelli_scenario_count`) times the number of
-    planners. The references run like planners.
-    """
-    from espp_traffic.batch.spec import run_planners
-
-    n_planners = len(run_planners(spec))
-    if spec.sampling.method == "saltelli":  # n base points of D + 2 (2 D + 2) scenarios
-        from espp_traffic.batch.spec import saltelli_scenario_count
-
-        return saltelli_scenario_count(spec) * n_planners
-    if spec.sampling.method != "grid":
-        return int(spec.sampling.n or 0) * n_planners
-    n = 1
-    for entries in (spec.scenario, spec.planner_params):
-        for entry in entries.values():
-            if isinstance(entry, list):
-                n *= len(entry)
-    return n * n_planners
+    return len(BatchRuns(spec))
 
 
 def job_dir(settings: Settings, job_id: str) -> Path:

@@ -2,27 +2,33 @@
 
 ``runs.csv``, ``summary.csv`` and ``comparison.csv`` are exactly the batch
 layer's files (``docs/results-schema.md``). While a job runs (or before it
-has ended), the statistics are recomputed by
-:func:`espp_traffic.batch.write_statistics` from a *snapshot* of the partial
-``runs.csv`` (its complete lines) in ``DATA/cache/<id>/``; the job's own
-folder is only ever written by the batch layer and the job runner. A snapshot
-is rebuilt only when ``runs.csv`` has grown, so repeated requests cost a file
-read.
+has ended), the statistics come from running counts (:mod:`api.live`): the
+rows appended since the last request are typed and added to the job's
+:class:`espp_traffic.batch.stats.RunningStatistics`, and the tables rendered
+from its counts, the same bytes :func:`espp_traffic.batch.write_statistics`
+writes from the whole file. A ``saltelli`` job's ``sensitivity.csv`` (a
+bootstrap of a few seconds) is written with the final statistics only, when
+the job ends; while it runs there is none. The dashboard of a running job is
+built from a *snapshot* of the partial ``runs.csv`` in ``DATA/cache/<id>/``
+(with those running tables); the job's own folder is only ever written by the
+batch layer and the job runner.
 
 The JSON form of ``runs.csv`` is the batch layer's typed reading of it
 (:func:`espp_traffic.batch.sink.read_runs`), one object per run: values typed
 as ``RunResult`` declares them, an empty optional field ``null``, the first row
-of a duplicated run id. The JSON forms of ``summary.csv`` and
+of a duplicated run id. A page of it (``limit``/``cursor``) is read from a byte
+offset of the file (:mod:`api.live`). The JSON forms of ``summary.csv`` and
 ``comparison.csv`` are the files read by pandas (empty fields ``null``).
 
 Traces are replayed: the run's ``RunSpec`` is rebuilt from the job's spec
-(``espp_traffic.batch.expand``, indexed once per spec: ``api.replays``), run
+(``espp_traffic.batch.BatchRuns``, by the run id's position: ``api.replays``), run
 again with ``trace=True`` in a worker process (the simulation is deterministic
 given the spec and seed), and the trace cached as ``DATA/cache/<id>/traces/<run_id>.csv``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import math
@@ -40,6 +46,7 @@ import pandas as pd
 
 from api.core.config import Settings
 from api.jobs import job_dir
+from api.live import CursorError, LiveRuns, json_rows
 from api.store import JobRecord
 from dashboards.build import build_dashboard
 from espp_traffic.batch.sink import (
@@ -64,6 +71,87 @@ def _job_lock(job_id: str) -> Iterator[None]:
         lock = _locks.setdefault(job_id, threading.Lock())
     with lock:
         yield
+
+
+#: the running readers of each jobs folder (one per data dir)
+_live: dict[Path, LiveRuns] = {}
+
+
+def live_runs(settings: Settings) -> LiveRuns:
+    """The :class:`~api.live.LiveRuns` of the settings' jobs folder."""
+    with _locks_guard:
+        found = _live.get(settings.jobs_dir)
+        if found is None:
+            found = _live[settings.jobs_dir] = LiveRuns(settings.jobs_dir)
+        return found
+
+
+def live_tables(settings: Settings, job: JobRecord) -> tuple[bytes, bytes] | None:
+    """``(summary.csv, comparison.csv)`` from the job's running counts; ``None`` while
+    the job's folder has no manifest (not started: no rows)."""
+    if not (job_dir(settings, job.id) / MANIFEST_JSON).is_file():
+        return None
+    f = live_runs(settings).get(job.id, job.spec)
+    with f.lock:
+        f.refresh()
+        if not f.header:
+            return None
+        return f.tables()
+
+
+def with_live_counts(settings: Settings, job: JobRecord) -> JobRecord:
+    """The running job with ``runs_done``/``runs_failed`` counted from its ``runs.csv``
+    as it is now (the running reader reads the bytes appended since its last look)."""
+    try:
+        done, failed = live_runs(settings).counts(job.id, job.spec)
+    except OSError:
+        return job
+    if not (job_dir(settings, job.id) / RUNS_CSV).is_file():
+        return job
+    return dataclasses.replace(job, runs_done=done, runs_failed=failed)
+
+
+@dataclass(frozen=True, slots=True)
+class RunsPage:
+    """One page of ``runs.csv``: JSON rows or CSV bytes, and the cursor that follows."""
+
+    items: list[dict[str, Any]]
+    csv: bytes
+    next_cursor: str | None
+
+
+def runs_page(
+    settings: Settings, job: JobRecord, cursor: Any, limit: int, *, as_json: bool
+) -> RunsPage:
+    """Up to ``limit`` rows of the job's ``runs.csv`` from ``cursor`` (``None``: the
+    first row), in file order, the first row of a repeated run id only.
+
+    ``next_cursor`` is ``None`` once an ended job's last row is on the page; a
+    running job's always names the end of what was read (rows appended later come
+    on the next page). Raises :class:`api.live.CursorError`, or ``ValueError`` for a
+    record that does not read.
+    """
+    f = live_runs(settings).get(job.id, job.spec)
+    with f.lock:
+        f.refresh()
+        if not f.header:  # no file yet (or not even a header): an empty page
+            start = None
+        else:
+            start = f.header_end if cursor is None else f.check_cursor(job.id, cursor)
+        if start is None:
+            if cursor is not None:
+                raise CursorError(
+                    f"cursor: job {job.id} has no runs.csv yet; leave the cursor out", stale=True
+                )
+            body = b"" if as_json else empty_runs_csv()
+            return RunsPage([], body, None)
+        rows, end = f.page(start, limit)
+        records = [r for _, r in rows]
+        more = end < f.offset or not job.terminal
+        nxt = f.cursor(job.id, end) if more else None
+        if as_json:
+            return RunsPage(json_rows(f.header, records, f.path), b"", nxt)
+        return RunsPage([], f.header_bytes + b"".join(r + b"\n" for r in records), nxt)
 
 
 class NoTrace(Exception):
@@ -163,8 +251,10 @@ def snapshot(settings: Settings, job: JobRecord) -> Snapshot:
     tmp = root / f".tmp-{len(data)}-{os.getpid()}-{threading.get_ident()}"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
+    tables = None
     if (out / MANIFEST_JSON).is_file():
         shutil.copyfile(out / MANIFEST_JSON, tmp / MANIFEST_JSON)
+        tables = live_tables(settings, job)
     else:  # not started yet: the manifest the batch layer would write
         from api.jobs import count_runs
 
@@ -173,7 +263,11 @@ def snapshot(settings: Settings, job: JobRecord) -> Snapshot:
     (tmp / RUNS_CSV).write_bytes(data or empty_runs_csv())
     if (out / "traces").is_dir():
         os.symlink((out / "traces").resolve(), tmp / "traces")
-    write_statistics(tmp)
+    if tables is not None and len(tables[0]) and live_covers(settings, job, len(data)):
+        (tmp / SUMMARY_CSV).write_bytes(tables[0])
+        (tmp / COMPARISON_CSV).write_bytes(tables[1])
+    else:  # no rows yet (or the file changed under the copy): from the copy
+        write_statistics(tmp)
     shutil.rmtree(target, ignore_errors=True)
     os.replace(tmp, target)
     for old in root.glob("snap-*"):
@@ -182,13 +276,24 @@ def snapshot(settings: Settings, job: JobRecord) -> Snapshot:
     return Snapshot(target, len(data))
 
 
+def live_covers(settings: Settings, job: JobRecord, n_bytes: int) -> bool:
+    """The job's running reader has read exactly the first ``n_bytes`` of ``runs.csv``."""
+    f = live_runs(settings).get(job.id, job.spec)
+    with f.lock:
+        return f.offset == n_bytes
+
+
 def statistics_csv(settings: Settings, job: JobRecord, which: str) -> bytes:
-    """``summary.csv`` or ``comparison.csv`` of the job (recomputed while it runs)."""
+    """``summary.csv`` or ``comparison.csv`` of the job (from running counts while it
+    runs, :func:`live_tables`)."""
     if which not in (SUMMARY_CSV, COMPARISON_CSV):
         raise ValueError(f"which: {which!r}; allowed: {SUMMARY_CSV}, {COMPARISON_CSV}")
     final = _current_files(settings, job)
     if final is not None:
         return (final / which).read_bytes()
+    tables = live_tables(settings, job)
+    if tables is not None:
+        return tables[0] if which == SUMMARY_CSV else tables[1]
     with _job_lock(job.id):
         snap = snapshot(settings, job)
         return (snap.path / which).read_bytes()

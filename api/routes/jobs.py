@@ -35,7 +35,7 @@ from fastapi.encoders import jsonable_encoder
 from fastapi.responses import JSONResponse, Response, StreamingResponse
 from pydantic import ValidationError
 
-from api import results
+from api import live, results
 from api.deps import (
     AUTH_RESPONSES,
     Format,
@@ -332,6 +332,8 @@ def list_jobs(
 )
 async def get_job(job: JobDep, settings: SettingsDep) -> Response:
     if not job.terminal:
+        if job.status == "running":  # the counts of its runs.csv now (new bytes read only)
+            job = await run_in_threadpool(results.with_live_counts, settings, job)
         public = JobPublic.from_record(job, detail=True)
         return Response(public.model_dump_json(), media_type="application/json")
     # an ended job's answer cannot change until it is resumed: kept once made
@@ -356,22 +358,86 @@ def _table(request: Request, fmt: str | None, data: bytes, filename: str) -> Res
     return JSONResponse(results.csv_to_records(data))
 
 
+def _cursor_error(exc: live.CursorError) -> HTTPException:
+    if exc.stale:
+        return HTTPException(status.HTTP_410_GONE, detail=str(exc))
+    return _error_422([{"loc": ["query", "cursor"], "msg": str(exc), "type": "value_error"}])
+
+
 @router.get(
     "/{job_id}/runs",
-    summary="runs.csv: one row per finished run",
-    responses={**_TABLE_RESPONSES, 409: {"description": "runs.csv cannot be read (named)"}},
+    summary="runs.csv: one row per finished run (all of it, or a page with limit/cursor)",
+    responses={
+        200: {
+            "description": "without limit and cursor: every row (JSON rows, or the CSV "
+            "file); with either: a page, JSON {items, limit, next_cursor, next}, or CSV "
+            "(the header and the page's records) with X-Next-Cursor and Link headers",
+            "content": {"application/json": {}, "text/csv": {}},
+        },
+        404: {"description": "no such job"},
+        409: {"description": "runs.csv cannot be read (named)"},
+        410: {"description": "the cursor's runs.csv has been rewritten (a resume)"},
+        422: {"description": "a cursor this service did not issue, or limit out of range"},
+    },
 )
 def get_runs(
-    job: JobDep, settings: SettingsDep, request: Request, format: Format = None
+    job: JobDep,
+    settings: SettingsDep,
+    request: Request,
+    format: Format = None,
+    limit: Annotated[
+        int | None,
+        Query(
+            ge=1,
+            le=live.MAX_PAGE_ROWS,
+            description=f"rows per page (1 to {live.MAX_PAGE_ROWS}; default "
+            f"{live.DEFAULT_PAGE_ROWS} with a cursor): asks for a page",
+        ),
+    ] = None,
+    cursor: Annotated[
+        str | None,
+        Query(
+            max_length=512,
+            description="the next_cursor of the previous page (opaque): asks for the page "
+            "that follows it",
+        ),
+    ] = None,
 ) -> Response:
-    if wants_csv(request, format):
-        return _table(request, format, results.runs_csv(settings, job), "runs.csv")
+    csv_out = wants_csv(request, format)
+    if limit is None and cursor is None:  # the whole file, as before pages existed
+        if csv_out:
+            return _table(request, format, results.runs_csv(settings, job), "runs.csv")
+        try:
+            return JSONResponse(results.runs_records(settings, job))
+        except ValueError as exc:
+            raise HTTPException(
+                status.HTTP_409_CONFLICT, detail=f"runs.csv of job {job.id} is unreadable: {exc}"
+            ) from None
+    n = limit if limit is not None else live.DEFAULT_PAGE_ROWS
     try:
-        return JSONResponse(results.runs_records(settings, job))
+        page = results.runs_page(
+            settings, job, live.decode_cursor(cursor) if cursor else None, n, as_json=not csv_out
+        )
+    except live.CursorError as exc:
+        raise _cursor_error(exc) from None
     except ValueError as exc:
         raise HTTPException(
             status.HTTP_409_CONFLICT, detail=f"runs.csv of job {job.id} is unreadable: {exc}"
         ) from None
+    nxt = None
+    if page.next_cursor is not None:
+        nxt = f"/v1/jobs/{job.id}/runs?limit={n}&cursor={page.next_cursor}"
+        if csv_out:
+            nxt += "&format=csv"
+    if csv_out:
+        headers = {"Content-Disposition": 'inline; filename="runs.csv"'}
+        if page.next_cursor is not None:
+            headers["X-Next-Cursor"] = page.next_cursor
+            headers["Link"] = f'<{nxt}>; rel="next"'
+        return Response(page.csv, media_type=CSV, headers=headers)
+    return JSONResponse(
+        {"items": page.items, "limit": n, "next_cursor": page.next_cursor, "next": nxt}
+    )
 
 
 @router.get(
