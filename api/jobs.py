@@ -35,8 +35,12 @@ twice. On :meth:`JobRunner.stop` (SIGTERM) nothing more is submitted, the runs
 in flight finish (up to ``drain_timeout_s``) and the job goes back to
 ``queued``, to be resumed by the next start.
 
-After every job (whatever its end) ``summary.csv`` and ``comparison.csv`` are
-written from ``runs.csv`` when it holds at least one row.
+The counts of a job (rows, rows not ``ok``) are kept as rows arrive by the
+job's running reader (:mod:`api.live`, shared with the routes): it reads only
+the bytes appended to ``runs.csv`` since it last looked. After every job
+(whatever its end) ``summary.csv`` and ``comparison.csv`` (and a ``saltelli``
+job's ``sensitivity.csv``) are written from ``runs.csv`` when it holds at least
+one row.
 
 Faults
 ------
@@ -71,8 +75,9 @@ from typing import Any
 
 from api.core.config import Settings
 from api.datadir import describe_fault
+from api.live import registry
 from api.store import JobRecord, JobStore
-from espp_traffic.batch.sink import repair_runs, status_counts
+from espp_traffic.batch.sink import repair_runs
 from espp_traffic.batch.spec import BatchSpec, parse_spec
 
 log = logging.getLogger("espp_traffic.api")
@@ -322,7 +327,7 @@ class JobRunner:
             spec = parse_spec(job.spec, f"job {job.id}")
             out.mkdir(parents=True, exist_ok=True)
             repair_runs(out)  # a resumed job: torn or invalid rows are dropped and rerun
-            done0, failed_before = status_counts(out)
+            done0, failed_before = registry(self.settings.jobs_dir).counts(job.id, job.spec)
             self.store.update_progress(
                 job.id, done=done0, failed=failed_before, elapsed_s=job.elapsed_s
             )
@@ -340,7 +345,8 @@ class JobRunner:
             log.exception("job %s failed", job.id)
             error = (self._set_fault(exc, out) or f"{type(exc).__name__}: {exc}")[:2000]
         try:
-            done, failed = status_counts(out) if out.is_dir() else (0, 0)
+            live = registry(self.settings.jobs_dir)
+            done, failed = live.counts(job.id, job.spec) if out.is_dir() else (0, 0)
         except (ValueError, OSError) as exc:  # runs.csv unreadable: the job cannot be counted
             done, failed = 0, 0
             error = error or f"{type(exc).__name__}: {exc}"[:2000]

@@ -56,11 +56,9 @@ from pathlib import Path
 from typing import Any
 
 from espp_traffic.batch.sink import (
-    COMPARISON_CSV,
     MANIFEST_JSON,
     RECORD_CHECK,
     RUNS_CSV,
-    SUMMARY_CSV,
     column_types,
     record_check,
 )
@@ -239,22 +237,26 @@ class RunsFile:
             if "status" in self.header:
                 self._status_col = self.header.index("status")
         rid_col, status_col = self._run_id_col, self._status_col
-        simple = rid_col == 0
+        last = max(rid_col, status_col)
         for offset, record in records:
             if not record:
                 continue
-            if simple and b'"' not in record:
-                cells = record.decode("utf-8", errors="replace").split(",")
+            parts = record.split(b",", last + 1)  # the cells up to the last one looked at
+            head = len(record) - len(parts[-1]) if len(parts) > last + 1 else len(record)
+            quote = record.find(b'"', 0, head)
+            if len(parts) <= last or quote >= 0:
+                cells = _cells(record)  # a quoted cell before them: the csv module
+                if len(cells) <= last:
+                    continue  # not a row (every reader refuses it; pages say why)
+                rid, row_status = cells[rid_col], cells[status_col] if status_col >= 0 else "ok"
             else:
-                cells = _cells(record)
-            if len(cells) <= max(rid_col, status_col):
-                continue  # not a row (every reader refuses it; pages say why)
-            rid = cells[rid_col]
+                rid = parts[rid_col].decode("utf-8", errors="replace")
+                row_status = "ok" if status_col < 0 or parts[status_col] == b"ok" else "-"
             if self._mark(rid):
                 self.duplicates.add(offset)
                 continue
             self.rows += 1
-            if status_col >= 0 and cells[status_col] != "ok":
+            if row_status != "ok":
                 self.failed += 1
 
     def _mark(self, rid: str) -> bool:
@@ -500,16 +502,16 @@ class LiveRuns:
             self._files.pop(job_id, None)
 
 
-__all__ = [
-    "COMPARISON_CSV",
-    "SUMMARY_CSV",
-    "Cursor",
-    "CursorError",
-    "LiveRuns",
-    "RunsFile",
-    "decode_cursor",
-    "encode_cursor",
-    "json_rows",
-    "split_records",
-    "typed_frame",
-]
+_registries: dict[Path, LiveRuns] = {}
+_registries_guard = threading.Lock()
+
+
+def registry(jobs_dir: Path) -> LiveRuns:
+    """The :class:`LiveRuns` of a jobs folder (one per folder and process, shared by the
+    routes and the job runner)."""
+    key = Path(jobs_dir)
+    with _registries_guard:
+        found = _registries.get(key)
+        if found is None:
+            found = _registries[key] = LiveRuns(key)
+        return found

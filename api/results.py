@@ -46,7 +46,7 @@ import pandas as pd
 
 from api.core.config import Settings
 from api.jobs import job_dir
-from api.live import CursorError, LiveRuns, json_rows
+from api.live import CursorError, LiveRuns, json_rows, registry
 from api.store import JobRecord
 from dashboards.build import build_dashboard
 from espp_traffic.batch.sink import (
@@ -73,17 +73,9 @@ def _job_lock(job_id: str) -> Iterator[None]:
         yield
 
 
-#: the running readers of each jobs folder (one per data dir)
-_live: dict[Path, LiveRuns] = {}
-
-
 def live_runs(settings: Settings) -> LiveRuns:
     """The :class:`~api.live.LiveRuns` of the settings' jobs folder."""
-    with _locks_guard:
-        found = _live.get(settings.jobs_dir)
-        if found is None:
-            found = _live[settings.jobs_dir] = LiveRuns(settings.jobs_dir)
-        return found
+    return registry(settings.jobs_dir)
 
 
 def live_tables(settings: Settings, job: JobRecord) -> tuple[bytes, bytes] | None:

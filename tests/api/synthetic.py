@@ -8,6 +8,8 @@ the record check computed again, so every line reads as a valid row.
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 from pathlib import Path
 from typing import Any
@@ -17,7 +19,7 @@ from api_fakes import quick_run
 from api.store import JobRecord, JobStore
 from espp_traffic.batch import parse_spec, spec_hash
 from espp_traffic.batch.executor import execute_run
-from espp_traffic.batch.sampling import BatchRuns
+from espp_traffic.batch.sampling import BatchRuns, run_id, run_seed
 from espp_traffic.batch.sink import (
     RUNS_CSV,
     RunsWriter,
@@ -28,15 +30,16 @@ from espp_traffic.batch.sink import (
 )
 from espp_traffic.batch.spec import canonical_json
 
+_buf = io.StringIO()
+_writer = csv.writer(_buf, lineterminator="\n")
+
 
 def encode(cells: list[str]) -> str:
     """One ``runs.csv`` line with its record check, as the batch layer's writer writes it."""
-    import csv
-    import io
-
-    buf = io.StringIO()
-    csv.writer(buf, lineterminator="\n").writerow(cells)
-    line = buf.getvalue()[:-1]
+    _buf.seek(0)
+    _buf.truncate()
+    _writer.writerow(cells)
+    line = _buf.getvalue()[:-1]
     return f"{line},{record_check(line)}\n"
 
 
@@ -60,18 +63,25 @@ def append_rows(out: Path, rows: list[dict[str, Any]]) -> None:
 
 
 def template_lines(runs: BatchRuns, start: int, stop: int) -> str:
-    """Lines for runs ``start..stop-1`` made from the first run's real row."""
+    """Lines for runs ``start..stop-1`` made from the first run's real row (the run id,
+    planner, seed and scenario index are each run's; no ``RunSpec`` is built)."""
     template = format_row(real_rows(runs, 0, 1)[0])
     cols = file_columns()[:-1]
     assert list(template) == cols
     pos = {c: cols.index(c) for c in ("run_id", "planner", "seed", "scenario_index")}
     base = list(template.values())
     out = []
-    for i, rs in runs[start:stop]:
+    n_planners = len(runs.planners)
+    seed = ""
+    for k in range(start, stop):
+        i, p = divmod(k, n_planners)
+        if p == 0 or not seed:
+            seed = str(run_seed(runs.spec.seed, i))
+        planner = runs.planners[p]
         cells = list(base)
-        cells[pos["run_id"]] = rs.run_id
-        cells[pos["planner"]] = rs.planner
-        cells[pos["seed"]] = str(rs.seed)
+        cells[pos["run_id"]] = run_id(i, planner)
+        cells[pos["planner"]] = planner
+        cells[pos["seed"]] = seed
         cells[pos["scenario_index"]] = str(i)
         out.append(encode(cells))
     return "".join(out)

@@ -9,7 +9,6 @@ import concurrent.futures
 import json
 import shutil
 import tempfile
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -278,7 +277,9 @@ def test_options_and_allow(open_server: Server) -> None:
 # ----------------------------------------------------------------------------- traces
 
 
-def test_unknown_run_ids_do_not_expand_the_spec_again(open_server: Server) -> None:
+def test_unknown_run_ids_of_a_large_spec_are_404(open_server: Server) -> None:
+    """Run ids are parsed into their position (``BatchRuns.index_of``), never searched for
+    in a built run list (``test_api_live`` checks that no list is built)."""
     big = {
         "name": "big",
         "planners": ["cpf_cs", "espp_apf"],
@@ -291,17 +292,9 @@ def test_unknown_run_ids_do_not_expand_the_spec_again(open_server: Server) -> No
         assert job.status_code == 202, job.text
         job_id = job.json()["id"]
         c.post(f"/v1/jobs/{job_id}/cancel")
-        first = time.monotonic()
-        assert c.get(f"/v1/jobs/{job_id}/runs/s99999999-cpf_cs/trace").status_code == 404
-        first_s = time.monotonic() - first
-        later = []
-        for k in range(5):
-            t0 = time.monotonic()
-            r = c.get(f"/v1/jobs/{job_id}/runs/nope{k}/trace")
-            later.append(time.monotonic() - t0)
-            assert r.status_code == 404
-    # the first request indexed 50,000 run ids; the others are look-ups
-    assert max(later) < 0.25 < first_s, (first_s, later)
+        for unknown in ("s99999999-cpf_cs", "s25000-cpf_cs", "s00001-apf_fb", "nope"):
+            r = c.get(f"/v1/jobs/{job_id}/runs/{unknown}/trace")
+            assert r.status_code == 404 and r.json()["detail"].endswith(f"has no run {unknown}")
 
 
 def test_replays_are_bounded_with_retry_after(open_server: Server) -> None:

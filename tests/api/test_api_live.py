@@ -66,6 +66,8 @@ def test_counts_follow_appends_and_equal_a_recount(tmp_path: Path) -> None:
     out = tmp_path / "job"
     runs = open_folder(out, RAW)
     rows = real_rows(runs, 0, len(runs))
+    for k in (3, 8, 21):  # errors, one with a quoted comma, quote and newline in its message
+        rows[k] = {**rows[k], "status": "error", "error": 'boom, "it"\nbroke' if k == 8 else "x"}
     f = RunsFile(out, len(runs), runs.index_of)
     for lo, hi in ((0, 1), (1, 7), (7, 20), (20, len(rows))):
         append_rows(out, rows[lo:hi])
