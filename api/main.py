@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import concurrent.futures
 import contextlib
+import hmac
 import logging
 import multiprocessing
 import os
@@ -121,6 +122,63 @@ class BodySizeLimit:
         await self.app(scope, replay, send)
 
 
+class EndedJobAnswers:
+    """ASGI middleware: ``GET /v1/jobs/{id}`` of an ended job answered from its kept bytes.
+
+    An ended job's answer cannot change until the job is resumed, so once the route has
+    made it (:func:`api.results.ended_job_body`) it is sent from here, before routing,
+    dependency resolution and response models: the token check, one indexed read of the
+    job's row version and a few ``stat`` calls (:func:`api.results.kept_body_by_id`).
+    Anything else (another path, no kept answer, a request without the configured
+    token, whose 401/403 the route gives) goes on to the app unchanged.
+    """
+
+    def __init__(self, app: Any, settings: Settings) -> None:
+        import re
+
+        from api.store import JOB_ID_PATTERN
+
+        self.app = app
+        self.settings = settings
+        self._path = re.compile("/v1/jobs/(" + JOB_ID_PATTERN.strip("^$") + ")")
+        token = settings.api_token
+        self._token = None if token is None else token.get_secret_value().encode()
+
+    def _authorised(self, scope: Any) -> bool:
+        if self._token is None:
+            return True
+        for name, value in scope.get("headers") or ():
+            if name == b"authorization":
+                scheme, _, given = value.partition(b" ")
+                return scheme.lower() == b"bearer" and hmac.compare_digest(
+                    given.strip(), self._token
+                )
+        return False
+
+    async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
+        if scope["type"] == "http" and scope["method"] == "GET" and not scope["query_string"]:
+            match = self._path.fullmatch(scope["path"])
+            store = getattr(getattr(scope.get("app"), "state", None), "store", None)
+            if match is not None and store is not None and self._authorised(scope):
+                from api import results
+
+                body = results.kept_body_by_id(self.settings, store, match.group(1))
+                if body is not None:
+                    await send(
+                        {
+                            "type": "http.response.start",
+                            "status": 200,
+                            "headers": [
+                                (b"content-length", str(len(body)).encode()),
+                                (b"content-type", b"application/json"),
+                            ],
+                        }
+                    )
+                    await send({"type": "http.response.body", "body": body})
+                    return
+        await self.app(scope, receive, send)
+
+
 #: the methods a route may take (``OPTIONS`` is answered by ``AllowedMethods``)
 METHODS = ("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE")
 
@@ -154,21 +212,25 @@ class AllowedMethods:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        allowed = self.allowed(scope)
-        header = ", ".join(sorted(allowed)).encode()
-        if scope["method"] == "OPTIONS" and allowed:
-            await send(
-                {
-                    "type": "http.response.start",
-                    "status": 204,
-                    "headers": [(b"allow", header), (b"content-length", b"0")],
-                }
-            )
-            await send({"type": "http.response.body", "body": b""})
-            return
+        if scope["method"] == "OPTIONS":
+            allowed = self.allowed(scope)
+            if allowed:
+                header = ", ".join(sorted(allowed)).encode()
+                await send(
+                    {
+                        "type": "http.response.start",
+                        "status": 204,
+                        "headers": [(b"allow", header), (b"content-length", b"0")],
+                    }
+                )
+                await send({"type": "http.response.body", "body": b""})
+                return
 
+        # the routes are matched again only for a 405 (a few ms for this router's
+        # routes and methods: never on the way of a call that is answered)
         async def send_with_allow(message: Any) -> None:
             if message["type"] == "http.response.start" and message["status"] == 405:
+                header = ", ".join(sorted(self.allowed(scope))).encode()
                 headers = [(k, v) for k, v in message.get("headers", []) if k.lower() != b"allow"]
                 message = {**message, "headers": [*headers, (b"allow", header)]}
             await send(message)
@@ -357,6 +419,7 @@ def create_app(
     app.add_exception_handler(OSError, _fault_response)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(AllowedMethods, router=app.router)
+    app.add_middleware(EndedJobAnswers, settings=settings)  # outermost: first to look
     return app
 
 

@@ -338,6 +338,27 @@ def kept_job_body(settings: Settings, job: JobRecord) -> bytes | None:
     return kept[2]
 
 
+def kept_body_by_id(settings: Settings, store: Any, job_id: str) -> bytes | None:
+    """The kept ``GET /v1/jobs/{id}`` answer of an ended job, checked without building
+    the job's record: the store's :meth:`~api.store.JobStore.version` of the row (one
+    indexed read of three columns) must be the one the answer was made from, and the
+    job's final files the same (a few ``stat`` calls). ``None``: answer the usual way."""
+    with _summaries_guard:
+        kept = _bodies.get(job_id)
+    if kept is None:
+        return None
+    job, key, body = kept
+    if store.version(job_id) != (job.status, job.updated_at, job.attempts):
+        return None
+    try:
+        final = _current_files(settings, job)
+        if final is None or _summary_key(job, final) != key:
+            return None
+    except OSError:
+        return None
+    return body
+
+
 def ended_job_body(
     settings: Settings,
     job: JobRecord,

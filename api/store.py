@@ -204,6 +204,17 @@ class JobStore:
         row = self._con().execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
         return JobRecord.from_row(row) if row is not None else None
 
+    def version(self, job_id: str) -> tuple[str, str, int] | None:
+        """``(status, updated_at, attempts)`` of a job: what changes with every write of
+        its row (``updated_at`` has microseconds, ``attempts`` grows with each start);
+        ``None`` for no such job. One indexed read, nothing decoded."""
+        row = (
+            self._con()
+            .execute("SELECT status, updated_at, attempts FROM jobs WHERE id = ?", (job_id,))
+            .fetchone()
+        )
+        return (str(row[0]), str(row[1]), int(row[2])) if row is not None else None
+
     def list_jobs(
         self, *, status: str | None = None, limit: int = 20, offset: int = 0
     ) -> tuple[list[JobRecord], int]:

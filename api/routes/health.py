@@ -10,9 +10,20 @@ from api.models import Health, Readiness
 router = APIRouter(tags=["health"])
 
 
-@router.get("/healthz", response_model=Health, summary="The process answers")
-def healthz() -> Health:
-    return Health(status="ok")
+#: the answer of ``/healthz``, made once
+HEALTHY = b'{"status":"ok"}'
+
+
+@router.get(
+    "/healthz",
+    response_model=Health,
+    summary="The process answers",
+    response_class=Response,
+    responses={200: {"model": Health, "content": {"application/json": {}}}},
+)
+async def healthz() -> Response:
+    # on the event loop (no thread hop) and pre-serialised: the cheapest answer there is
+    return Response(HEALTHY, media_type="application/json")
 
 
 @router.get(

@@ -207,3 +207,73 @@ def test_a_200000_row_folder_opens_through_the_same_routes(server: Server) -> No
         for unknown in ("s100000-cpf_cs", "s00001-nope", "zzz"):
             r = c.get(f"/v1/jobs/{job_id}/runs/{unknown}/trace")
             assert r.status_code == 404 and unknown in _detail(r), r.text
+
+
+def _ended_job(server: Server, raw: dict[str, Any], n_rows: int) -> tuple[str, Path]:
+    """A job with ``n_rows`` rows and its final statistics, ended ``succeeded`` in the store
+    from this process (as a runner would end it)."""
+    job_id, out, runs = _job(server, raw)
+    append_text(out, template_lines(runs, 0, n_rows))
+    write_statistics(out)
+    store = JobStore(server.data_dir / "jobs.sqlite")
+    try:
+        store.update_progress(job_id, done=n_rows, failed=0)
+        store.finish(job_id, "succeeded", runner="test")
+    finally:
+        store.close()
+    return job_id, out
+
+
+def test_an_ended_jobs_kept_answer_is_the_routed_one_and_follows_the_store(
+    server: Server,
+) -> None:
+    job_id, out = _ended_job(server, GROWING, 3000)
+    path = f"/v1/jobs/{job_id}"
+    with server.client() as c:
+        made = c.get(path)  # the route makes the answer and keeps it
+        kept = [c.get(path) for _ in range(3)]  # sent from the kept bytes
+        routed = c.get(path, params={"by": "route"})  # a query string: through the route
+        assert made.status_code == routed.status_code == 200
+        assert all(r.content == made.content == routed.content for r in kept)
+        assert all(r.headers["content-type"] == "application/json" for r in [*kept, routed])
+        state = made.json()
+        assert state["status"] == "succeeded" and state["progress"]["done"] == 3000
+        rows = list(csv.DictReader((out / SUMMARY_CSV).open(encoding="utf-8")))
+        assert [(r["planner"], r["group"], r["bin"]) for r in rows] == [
+            (r["planner"], r["group"], r["bin"]) for r in state["summary"]
+        ]
+        # the job's row changes under the server (another process writes it): seen at once
+        store = JobStore(server.data_dir / "jobs.sqlite")
+        try:
+            store.update_progress(job_id, done=2999, failed=1)
+        finally:
+            store.close()
+        after = c.get(path).json()
+        assert after["status"] == "succeeded" and after["progress"]["failed"] == 1
+        assert c.get(path).content == c.get(path, params={"by": "route"}).content
+
+
+def test_the_kept_answer_asks_for_the_token_like_the_route(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    s = Server(
+        tmp_path_factory.mktemp("token") / "data",
+        workers=1,
+        ESPP_POLL_INTERVAL_S="60",
+        ESPP_API_TOKEN="tok-scale",
+    ).start()
+    try:
+        job_id, _ = _ended_job(s, GROWING, 30)
+        path = f"/v1/jobs/{job_id}"
+        with s.client("tok-scale") as c, s.client() as anon, s.client("wrong") as bad:
+            first, second = c.get(path), c.get(path)
+            assert first.status_code == second.status_code == 200
+            assert first.content == second.content
+            r = anon.get(path)
+            assert r.status_code == 401 and r.headers["www-authenticate"] == "Bearer"
+            r = bad.get(path)
+            assert r.status_code == 403 and _detail(r) == "the bearer token is not valid"
+            raw = httpx.get(s.url + path, headers={"Authorization": "Basic tok-scale"})
+            assert raw.status_code == 401
+    finally:
+        s.kill()
