@@ -469,6 +469,7 @@ def serve(settings: Settings) -> None:
         log_level="info",
         timeout_graceful_shutdown=max(1, int(settings.events_interval_s * 4) + 1),
         access_log=False,
+        http=settings.http_parser,
     )
     _server_class()(config, on_exit).run()
 

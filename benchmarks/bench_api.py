@@ -61,9 +61,10 @@ def _free_port() -> int:
 
 
 class _Server:
-    def __init__(self, data: Path, run_fn: str | None) -> None:
+    def __init__(self, data: Path, run_fn: str | None, **extra_env: str) -> None:
         self.port = _free_port()
         env = {k: v for k, v in os.environ.items() if not k.startswith("ESPP_")}
+        env.update(extra_env)
         env["PYTHONPATH"] = os.pathsep.join([str(REPO / "benchmarks"), str(REPO)])
         if run_fn:
             env["ESPP_RUN_FN"] = run_fn

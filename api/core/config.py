@@ -8,6 +8,7 @@ called, never at import time.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -73,6 +74,11 @@ class Settings(BaseSettings):
     )
     poll_interval_s: float = Field(
         1.0, gt=0.0, le=60.0, description="job runner: how often it looks for queued jobs"
+    )
+    http_parser: Literal["auto", "httptools", "h11"] = Field(
+        "auto",
+        description="uvicorn's HTTP implementation: auto (httptools when installed, "
+        "else h11), or one of them",
     )
     network_dir: Path | None = Field(
         None,
