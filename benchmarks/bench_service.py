@@ -124,15 +124,17 @@ def measure(
             for label in labels:
                 time.sleep(2.0)  # let the load average settle a little
                 load_1min = os.getloadavg()[0]
-                cpu0 = _cpu_s(server.proc.pid)
+                cpu0, own0 = _cpu_s(server.proc.pid), time.process_time()
                 t0 = time.perf_counter()
                 latencies = asyncio.run(_clients(server.url, targets[label], n_clients, n_requests))
                 wall = time.perf_counter() - t0
-                cpu = _cpu_s(server.proc.pid) - cpu0
+                cpu, own = _cpu_s(server.proc.pid) - cpu0, time.process_time() - own0
                 r = _stats(latencies)
                 # the server process's CPU per call (the 50 first calls opening the
                 # connections included): not blurred by the load of other processes
-                r["server_cpu_us_per_call"] = round(cpu / (len(latencies) + n_clients) * 1e6, 1)
+                calls = len(latencies) + n_clients
+                r["server_cpu_us_per_call"] = round(cpu / calls * 1e6, 1)
+                r["client_cpu_us_per_call"] = round(own / calls * 1e6, 1)  # the load generator
                 r["window_s"] = round(wall, 3)
                 r["requests_per_s"] = round(len(latencies) / wall, 1)
                 r["load_average_1min_before"] = round(load_1min, 2)
@@ -244,8 +246,8 @@ def main(argv: list[str] | None = None) -> int:
     (RESULTS / "service.json").write_text(json.dumps(result, indent=2) + "\n")
     rows = [
         "| parser | call | calls | median ms | p90 ms | p99 ms | max ms | calls/s "
-        "| server CPU us/call | load 1 min before |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| server CPU us/call | client CPU us/call | load 1 min before |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for parser, label, r in (
         ("httptools", "`GET /v1/jobs/{id}` (kept bytes)", job),
@@ -258,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
         rows.append(
             f"| {parser} | {label} | {r['n']} | {r['median_ms']} | {r['p90_ms']} | {r['p99_ms']} | "
             f"{r['max_ms']} | {r['requests_per_s']} | {r['server_cpu_us_per_call']} | "
-            f"{r['load_average_1min_before']} |"
+            f"{r['client_cpu_us_per_call']} | {r['load_average_1min_before']} |"
         )
     md = [
         "# Job service: an ended job's status call",
@@ -281,6 +283,12 @@ def main(argv: list[str] | None = None) -> int:
         f"| `GET /v1/jobs/{{id}}` (kept bytes) | {asgi['job']} |",
         f"| `GET /v1/jobs/{{id}}?via=route` (routed) | {asgi['job_routed']} |",
         f"| `GET /healthz` | {asgi['healthz']} |",
+        "",
+        f"Server CPU per kept-bytes call: {job['server_cpu_us_per_call']} us, so a round of "
+        f"{args.clients} calls takes {args.clients * job['server_cpu_us_per_call'] / 1e3:.1f} ms "
+        f"of one core; the load generator spends {job['client_cpu_us_per_call']} us per call "
+        f"on the same cores; 1-minute load average {job['load_average_1min_before']} on "
+        f"{os.cpu_count()} cores.",
         "",
         f"Median, file parsed / kept bytes: {result['ratio_median_file_to_job']}x; "
         f"p99, job / healthz: {result['ratio_p99_job_to_healthz']}x.",

@@ -133,9 +133,20 @@ def test_pages_list_every_row_once_in_order_and_leave_repeats_out(tmp_path: Path
         assert _all_pages(f, limit) == expected
 
 
-def test_running_tables_equal_the_batch_layers_statistics(tmp_path: Path) -> None:
+WITH_REFERENCES = {  # references and a swept planner parameter: their own columns and rows
+    "name": "refs",
+    "planners": ["espp_apf", "apf_fb"],
+    "references": ["r157_cchd", "fsm"],
+    "scenario": {"ego_speed_mps": [20.0, 26.0, 32.0]},
+    "planner_params": {"apf.w1": [0.6, 0.9]},
+    "traces": "none",
+}
+
+
+@pytest.mark.parametrize("raw", [RAW, WITH_REFERENCES], ids=["plain", "references"])
+def test_running_tables_equal_the_batch_layers_statistics(tmp_path: Path, raw: dict) -> None:
     out = tmp_path / "job"
-    runs = open_folder(out, RAW)
+    runs = open_folder(out, raw)
     rows = real_rows(runs, 0, len(runs))
     f = RunsFile(out, len(runs), runs.index_of)
     check = tmp_path / "check"
