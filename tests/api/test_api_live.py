@@ -223,3 +223,42 @@ def test_run_index_finds_ids_without_building_the_run_list(monkeypatch: pytest.M
     assert index.find(spec, "h", "s500000-espp_apf") is None
     assert index.find(spec, "h", "s00000-nope") is None
     assert index.find(spec, "h", "s00001-cpf_cs") == 2
+
+
+SALTELLI = {
+    "name": "sobol",
+    "planners": ["espp_apf"],
+    "sampling": {"method": "saltelli", "n": 8},
+    "scenario": {
+        "backend": "harness",
+        "ego_speed_mps": {"dist": "uniform", "low": 20.0, "high": 35.0},
+        "mu": {"dist": "uniform", "low": 0.5, "high": 1.0},
+    },
+    "traces": "none",
+}
+
+
+def test_a_running_saltelli_job_gets_its_tables_without_the_sensitivity(tmp_path: Path) -> None:
+    from synthetic import running_job
+
+    from api import results
+    from api.core.config import Settings
+    from api.store import JobStore
+
+    s = Settings(data_dir=tmp_path / "data")
+    s.jobs_dir.mkdir(parents=True)
+    store = JobStore(s.db_path)
+    job = running_job(store, SALTELLI)
+    out = s.jobs_dir / job.id
+    runs = open_folder(out, SALTELLI)
+    append_rows(out, real_rows(runs, 0, len(runs) // 2))
+    summary = results.statistics_csv(s, job, SUMMARY_CSV)
+    comparison = results.statistics_csv(s, job, COMPARISON_CSV)
+    assert not list(tmp_path.rglob("sensitivity.csv"))  # no bootstrap while it runs
+    check = tmp_path / "check"
+    shutil.copytree(out, check)
+    write_statistics(check)  # the final statistics: the tables, and the sensitivity
+    assert (check / "sensitivity.csv").is_file()
+    assert summary == (check / SUMMARY_CSV).read_bytes()
+    assert comparison == (check / COMPARISON_CSV).read_bytes()
+    store.close()
