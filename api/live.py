@@ -181,8 +181,6 @@ class RunsFile:
         self._stats: Any = None
         self._stats_offset = 0
         self._tables: tuple[int, bytes, bytes] | None = None
-        #: times a refresh started again from byte 0 (a new file)
-        self.generation = getattr(self, "generation", -1) + 1
 
     # ------------------------------------------------------------------ reading
 
