@@ -33,7 +33,7 @@ Usage::
     .venv/bin/python benchmarks/bench_search.py boundary --search DIR --grid DIR
     .venv/bin/python benchmarks/bench_search.py worst --search DIR --batch DIR
     .venv/bin/python benchmarks/bench_search.py pilot --grid DIR [DIR ...]
-    .venv/bin/python benchmarks/bench_search.py flips --grid DIR
+    .venv/bin/python benchmarks/bench_search.py flips --grid DIR [--limit N]
 
 Prints Markdown (the tables of ``docs/results/search/README.md``); ``--json FILE``
 writes the figures too.
@@ -58,7 +58,7 @@ TARGET_MISCLASSIFIED = 0.02
 
 
 def compare_boundary(search_dir: Path, grid_dir: Path) -> dict[str, Any]:
-    spec, runs, _ = open_search(search_dir)
+    spec, runs, rows = open_search(search_dir)
     assert spec.search is not None
     report = json.loads((search_dir / "search.json").read_text())
     model, runs = boundary_model(search_dir)
@@ -112,6 +112,40 @@ def compare_boundary(search_dir: Path, grid_dir: Path) -> dict[str, Any]:
         "misclassified_isolated": _count_isolated_wrong(
             grid, [d.name for d in runs.dims], truth, wrong
         ),
+        **_initial_design_loo(model, runs, rows),
+    }
+
+
+def loo_means(gpr: Any) -> np.ndarray:
+    """Leave-one-out means of a fitted regressor's training labels, its kernel fixed
+    (GPML eq. 5.12)."""
+    from scipy.linalg import cho_solve
+
+    k_inv = cho_solve((gpr.L_, True), np.eye(len(gpr.L_)))
+    y = np.asarray(gpr.y_train_, dtype=float).ravel()
+    return np.asarray(y - np.asarray(gpr.alpha_).ravel() / np.diag(k_inv))
+
+
+def _initial_design_loo(model: Any, runs: Any, rows: dict[int, dict[str, Any]]) -> dict[str, Any]:
+    """The search's own check of its grid-level error, without the grid: leave-one-out on
+    the initial design. Each run of round 0 (a Latin hypercube: uniform over the box, like
+    a grid's points) is predicted by the classifier's plug-in region fitted to every other
+    run, with the fitted kernel (GPML eq. 5.12: ``mean_-i = y_i - [K^-1 y]_i / [K^-1]_ii``);
+    the share it gets wrong, with its Wilson interval, counts isolated flips as the grid
+    does, where the model's own estimate counts only the latent's uncertainty."""
+    from espp_traffic.batch.stats import wilson_interval
+
+    ok = [i for i in sorted(rows) if rows[i].get("status") == "ok"]
+    initial = np.array([runs.rounds[i] == 0 for i in ok])
+    y = np.asarray(model.gpr.y_train_, dtype=float).ravel()
+    wrong = (loo_means(model.gpr) > 0.0) != (y > 0.0)
+    k, n = int(wrong[initial].sum()), int(initial.sum())
+    lo, hi = wilson_interval(k, n)
+    return {
+        "initial_design_loo_wrong": k,
+        "initial_design_runs": n,
+        "initial_design_loo_share": k / n if n else None,
+        "initial_design_loo_interval": [lo, hi],
     }
 
 
@@ -287,8 +321,11 @@ class _FirstOpenGate:
         return {}
 
 
-def explain_flips(grid_dir: Path, outcome: str = PILOT_OUTCOME) -> dict[str, Any]:
-    """Rerun a dense grid's isolated flips and their neighbours (module docstring)."""
+def explain_flips(
+    grid_dir: Path, outcome: str = PILOT_OUTCOME, limit: int | None = None
+) -> dict[str, Any]:
+    """Rerun a dense grid's isolated flips and their neighbours (module docstring); with
+    ``limit``, that many isolated flips evenly spaced in the grid's order."""
     from espp_traffic.batch.sampling import BatchRuns
     from espp_traffic.batch.spec import parse_spec
     from espp_traffic.runner import run_one
@@ -311,7 +348,12 @@ def explain_flips(grid_dir: Path, outcome: str = PILOT_OUTCOME) -> dict[str, Any
     )
     where = {(int(a), int(b)): k for k, (a, b) in enumerate(idx)}
     chosen: set[int] = set()
-    for k in np.flatnonzero(flags):
+    isolated = np.flatnonzero(flags)
+    if limit is not None and limit < len(isolated):
+        isolated = isolated[np.linspace(0, len(isolated) - 1, limit).round().astype(int)]
+    flags = np.zeros_like(flags)
+    flags[isolated] = True
+    for k in isolated:
         a, b = idx[k]
         for da in (-1, 0, 1):
             for db in (-1, 0, 1):
@@ -523,6 +565,11 @@ def _boundary_md(r: dict[str, Any]) -> str:
             f"| misclassified share, the search's own estimate [95 % interval] | "
             f"{pct(r['misclassified_estimate'])} [{pct(lo)}, {pct(hi)}] "
             f"({'covers' if r['estimate_covers_measured'] else 'does not cover'} the measured) |",
+            f"| misclassified share, leave-one-out on the search's uniform initial design "
+            f"[95 % Wilson interval] | {pct(r['initial_design_loo_share'])} "
+            f"({r['initial_design_loo_wrong']} of {r['initial_design_runs']}) "
+            f"[{pct(r['initial_design_loo_interval'][0])}, "
+            f"{pct(r['initial_design_loo_interval'][1])}] |",
         ]
         + (
             [
@@ -574,6 +621,7 @@ def main(argv: list[str] | None = None) -> int:
     pl.add_argument("--json", type=Path)
     fl = sub.add_parser("flips")
     fl.add_argument("--grid", required=True, type=Path)
+    fl.add_argument("--limit", type=int, help="rerun this many isolated flips, evenly spaced")
     fl.add_argument("--json", type=Path)
     args = parser.parse_args(argv)
     if args.what == "boundary":
@@ -584,7 +632,7 @@ def main(argv: list[str] | None = None) -> int:
         result["references"] = [pilot_summary(g) for g in args.reference]
         text = _pilot_md(result)
     elif args.what == "flips":
-        result = explain_flips(args.grid)
+        result = explain_flips(args.grid, limit=args.limit)
         text = _flips_md(result)
     else:
         result = compare_worst(args.search, args.batch)

@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -383,3 +384,157 @@ def test_a_search_on_dask_matches_the_local_pool(tmp_path) -> None:
         )
     assert (remote / POINTS_CSV).read_text() == (local / POINTS_CSV).read_text()
     assert _rows_without_wall_clock(remote) == _rows_without_wall_clock(local)
+
+
+# --------------------------------------------------------------- the committed comparisons
+
+
+def _bench():
+    """benchmarks/bench_search.py as a module (the benchmarks are scripts, not a package)."""
+    import importlib.util
+    import sys
+
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_search.py"
+    spec = importlib.util.spec_from_file_location("bench_search", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("bench_search", module)
+    spec.loader.exec_module(module)
+    return module
+
+
+_RESULTS = Path(__file__).resolve().parents[2] / "docs" / "results" / "search"
+
+
+def test_isolated_points_of_a_hand_built_grid() -> None:
+    import pandas as pd
+
+    bench = _bench()
+    # 5 x 5: collisions fill columns 0-2, but for one escape at (2, 0) inside them; one
+    # collision at (2, 4) alone outside: exactly those two are unlike most neighbours
+    table = np.zeros((5, 5), dtype=bool)
+    table[:, :3] = True
+    table[2, 0] = False
+    table[2, 4] = True
+    a, b = np.meshgrid(np.arange(5.0), np.arange(5.0), indexing="ij")
+    grid = pd.DataFrame({"p": a.ravel(), "q": b.ravel()})
+    flags = bench._neighbour_majority(grid, ["p", "q"], table.ravel())
+    expected = np.zeros((5, 5), dtype=bool)
+    expected[2, 0] = expected[2, 4] = True
+    assert (flags.reshape(5, 5) == expected).all()
+    # not a full grid: no neighbours to count
+    assert bench._neighbour_majority(grid.iloc[:-1], ["p", "q"], table.ravel()[:-1]) is None
+
+
+@pytest.mark.parametrize(
+    ("search_dir", "grid_dir", "json_name"),
+    [
+        ("boundary", "grid", "boundary-vs-grid.json"),
+        ("gap-speed/boundary", "gap-speed/grid", "gap-speed/boundary-vs-grid.json"),
+    ],
+)
+def test_the_committed_boundary_comparisons_recompute(search_dir, grid_dir, json_name) -> None:
+    """bench_search.py boundary, from the committed folders, gives the committed figures."""
+    bench = _bench()
+    with threadpool_limits(limits=1):
+        got = bench.compare_boundary(_RESULTS / search_dir, _RESULTS / grid_dir)
+    want = json.loads((_RESULTS / json_name).read_text())
+    assert set(got) == set(want)
+    for key, value in want.items():
+        if isinstance(value, float) or (
+            isinstance(value, list) and value and isinstance(value[0], float)
+        ):
+            assert got[key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+        else:
+            assert got[key] == value, key
+    # the acceptance figures themselves, against a count of the grid's own rows
+    rows = read_rows(_RESULTS / grid_dir)
+    hits = sum(r["outcome"] == "collision" for r in rows)
+    assert got["grid_share"] == hits / len(rows)
+    assert got["misclassified_measured"] == got["misclassified_points"] / len(rows)
+    lo, hi = want["misclassified_estimate_interval"]
+    assert got["estimate_covers_measured"] == (lo <= got["misclassified_measured"] <= hi)
+
+
+def test_the_committed_pilots_and_the_space_they_chose() -> None:
+    bench = _bench()
+    want = json.loads((_RESULTS / "pilots" / "pilots.json").read_text())
+    got = bench.choose_pilot(
+        [bench.pilot_summary(_RESULTS / "pilots" / p["pilot"]) for p in want["pilots"]]
+    )
+    got["references"] = [
+        bench.pilot_summary(_RESULTS / "pilots" / p["pilot"]) for p in want["references"]
+    ]
+    assert got == want
+    # each pilot's counts against its rows by hand: a full 12 x 12 grid of cell centres
+    for p in want["pilots"]:
+        rows = read_rows(_RESULTS / "pilots" / p["pilot"])
+        assert len(rows) == p["runs"] == 144
+        assert p["share"] == sum(r["outcome"] == "collision" for r in rows) / len(rows)
+    # the criterion by hand: in [10 %, 90 %], the fewest isolated flips
+    eligible = [p for p in want["pilots"] if 0.1 <= p["share"] <= 0.9]
+    assert got["chosen"] == min(eligible, key=lambda p: p["isolated_points"])["pilot"]
+    assert (_RESULTS / got["chosen"] / "grid").is_dir()
+
+
+def test_the_committed_flip_explanation_recomputes_from_its_runs() -> None:
+    bench = _bench()
+    want = json.loads((_RESULTS / "flips-vs-trigger.json").read_text())
+    got = bench._flips_report(
+        Path(want["grid"]),
+        [d.split(".", 1)[1] for d in want["dimensions"]],
+        want["runs"],
+        want["outcome"],
+    )
+    got["grid"] = want["grid"]
+    assert got == want
+    # every run the trigger fired for at its first open gate stopped safely
+    fired = [r for r in want["runs"] if r["gate"]["triggered"]]
+    assert fired and all(r["outcome"] != "collision" for r in fired)
+
+
+def test_a_flip_pair_differs_in_the_sign_of_the_lateral_force_at_the_first_open_gate() -> None:
+    """Two neighbouring grid runs (mu 0.64875, 33.4375 and 34.0625 m/s): rerun, the safe one
+    triggers at the first open gate with the field pushing the ego down, the colliding one
+    does not, with the field pushing it up; the ego's lateral positions there differ by
+    millimetres."""
+    from espp_traffic.batch.sampling import BatchRuns
+    from espp_traffic.runner import run_one
+
+    bench = _bench()
+    spec = parse_spec(
+        json.loads((_RESULTS / "grid" / "manifest.json").read_text())["spec"], recorded=True
+    )
+    runs = BatchRuns(spec)
+    seen = {}
+    for rid in ("s01175-espp_apf", "s01215-espp_apf"):
+        _, rs = runs[runs.index_of(rid)]
+        probe = bench._FirstOpenGate(rs)
+        out = run_one(rs, observers=[probe])
+        seen[rid] = (out.result.outcome, probe.found)
+    (o_safe, g_safe), (o_hit, g_hit) = seen["s01175-espp_apf"], seen["s01215-espp_apf"]
+    assert (o_safe, o_hit) == ("safe_stop", "collision")
+    assert g_safe["t_s"] == pytest.approx(g_hit["t_s"])
+    assert g_safe["triggered"] and g_safe["total_fy"] < 0.0
+    assert not g_hit["triggered"] and g_hit["total_fy"] > 0.0
+    assert abs(g_safe["ego_y_m"] - g_hit["ego_y_m"]) < 0.005
+    # the net lateral force is a small residual of the lane field's
+    assert abs(g_hit["total_fy"]) < 0.05 * abs(g_hit["lane_fy"])
+
+
+def test_leave_one_out_means_are_refits_without_the_run() -> None:
+    from sklearn.gaussian_process import GaussianProcessRegressor
+
+    bench = _bench()
+    rng = np.random.default_rng(5)
+    U = rng.random((30, 2))
+    y = U[:, 0] + 0.3 * U[:, 1] > 0.6
+    y[3] = not y[3]  # one flip
+    model = boundary.fit_classifier(U, y, 0)
+    assert model is not None
+    loo = bench.loo_means(model.gpr)
+    for i in (0, 3, 17):
+        keep = np.arange(len(U)) != i
+        refit = GaussianProcessRegressor(kernel=model.gpr.kernel_, optimizer=None)
+        refit.fit(U[keep], np.where(y[keep], 1.0, -1.0))
+        assert loo[i] == pytest.approx(float(refit.predict(U[i : i + 1])[0]), abs=1e-8)
