@@ -1,8 +1,9 @@
 # Pilot grid (docs/results/search/README.md, "Choosing a second space"): ESPP-APF on the
-# paper's scene (harness), the gap over [0, 40] m and the ego's speed over [15, 40] m/s, each cut into 12 equal cells and run at the
-# cells' centres (144 runs; none of them is a point of the 40 x 40 grid of the space).
-# The pilots of the three candidate spaces decide, by the criterion stated in the README
-# before any search ran, which space the boundary search is measured on.
+# paper's scene (harness), the gap when the cut-in starts over [0, 40] m and the ego's
+# speed over [15, 40] m/s, each cut into 12 equal cells and run at the cells' centres
+# (144 runs; none of them is a point of the 40 x 40 grid of the space). The pilots of
+# the three candidate spaces decide, by the criterion stated in the README before they
+# ran, which space the boundary search is measured on.
 name: search-pilot-gap-speed
 planners: [espp_apf]
 seed: 0
