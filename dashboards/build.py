@@ -92,10 +92,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
 import pandas as pd
 import plotly
 import plotly.offline
 
+from dashboards.aggregate import RunsDigest, iter_runs, map_counts, metric_boxes, severity_keys
 from dashboards.boundary import boundary_panel
 from dashboards.sensitivity import sensitivity_section
 from espp_traffic.batch import sink
@@ -115,6 +117,15 @@ ColumnKind = Literal["str", "int", "float", "bool"]
 MAX_DISCRETE_VALUES = 10
 N_CONTINUOUS_BINS = 5
 MAX_TRACES = 200
+#: a batch of at most this many runs embeds every row (the filters then apply to every
+#: chart); a larger one embeds the counts and box statistics computed here and
+#: ``N_WORST_RUNS`` + ``N_SAMPLE_RUNS`` rows (and the traced runs' rows)
+MAX_PAGE_RUNS = 5000
+N_WORST_RUNS = 500
+N_SAMPLE_RUNS = 1000
+#: rows (time steps x vehicles) one embedded trace keeps at most, and all traces together
+MAX_TRACE_ROWS = 6000
+MAX_TRACE_ROWS_TOTAL = 120_000
 #: scenarios the reference-driver panel draws at most (the counts use every scenario)
 MAX_REFERENCE_SCENARIOS = 20_000
 MAX_TRACE_STEPS = 500
@@ -307,6 +318,9 @@ def _convert(
     """Typed column lists; an empty cell is ``None`` (``NaN`` for floats)."""
     out: dict[str, list[Any]] = {}
     for column, (kind, nullable) in kinds.items():
+        if kind == "float":
+            out[column] = _float_column(path, column, frame[column])
+            continue
         values: list[Any] = []
         for i, raw in enumerate(frame[column].tolist()):
             cell = raw.strip() if isinstance(raw, str) else ""
@@ -318,6 +332,22 @@ def _convert(
                 ) from None
         out[column] = values
     return out
+
+
+def _float_column(path: Path, column: str, cells: pd.Series) -> list[float]:
+    """A float column of text cells: an empty cell ``NaN``, every other cell what
+    ``float`` makes of it (vectorised; the cells numpy does not parse go through
+    ``float``)."""
+    text = cells.astype(object).map(lambda c: c.strip() if isinstance(c, str) else "")
+    values = pd.to_numeric(text.where(text != "", "nan"), errors="coerce").astype("float64")
+    for i in np.flatnonzero((values.isna() & (text != "")).to_numpy()):
+        try:
+            values.iloc[i] = float(text.iloc[i])
+        except ValueError:
+            raise ValueError(
+                f"{path}: column {column}, row {i + 1}: {text.iloc[i]!r} is not a valid float"
+            ) from None
+    return values.tolist()
 
 
 def _parse_cell(cell: str, kind: ColumnKind, nullable: bool) -> Any:
@@ -340,22 +370,21 @@ def _parse_cell(cell: str, kind: ColumnKind, nullable: bool) -> Any:
 
 
 def read_runs(results_dir: Path) -> dict[str, list[Any]]:
-    """``runs.csv`` of ``results_dir`` through the batch layer's one reader
-    (:func:`espp_traffic.batch.sink.read_runs`: typed from ``RunResult``, the first
-    row of a duplicate run id kept), as column lists.
+    """``runs.csv`` of ``results_dir`` whole, as column lists, read by
+    :func:`dashboards.aggregate.iter_runs` (the batch layer's rules: typed from
+    ``RunResult``, the first row of a duplicate run id kept).
 
     Raises
     ------
     ValueError
-        If the file is missing or holds no row, or the batch layer's reader
-        refuses it (naming the run id and the column).
+        If the file is missing or holds no row, or a row is refused (naming the run
+        id and the column).
     """
     path = results_dir / RUNS_CSV
-    if not path.is_file():
-        raise ValueError(f"{path}: required file is missing")
-    frame = sink.read_runs(results_dir)
-    if frame.empty:
+    chunks = list(iter_runs(results_dir))
+    if not chunks:
         raise ValueError(f"{path}: the file is empty (no rows)")
+    frame = pd.concat(chunks, ignore_index=True)
     return {c: frame[c].tolist() for c in frame.columns}
 
 
@@ -572,7 +601,7 @@ def is_paper_table(runs: dict[str, list[Any]], manifest: dict[str, Any] | None) 
 
 
 def statistics_consistent(
-    runs: dict[str, list[Any]],
+    status_counts: dict[tuple[str, str], int],
     planners: list[str],
     summary: list[dict[str, Any]],
     comparison: list[dict[str, Any]],
@@ -580,15 +609,14 @@ def statistics_consistent(
     """Reasons why the statistics files do not describe ``runs.csv`` (empty if they do).
 
     ``summary.csv``'s ``all`` rows must count, per planner, the ``ok`` and
-    ``error`` runs of ``runs.csv``, and ``comparison.csv`` must hold both
-    outcomes for every pair of planners.
+    ``error`` runs of ``runs.csv`` (``status_counts``: runs per (planner, status)),
+    and ``comparison.csv`` must hold both outcomes for every pair of planners.
     """
     problems = []
     all_rows = {r["planner"]: r for r in summary if r["group"] == "all"}
-    pairs_ps = list(zip(runs["planner"], runs["status"], strict=True))
     for p in planners:
-        n_ok = sum(1 for q, s in pairs_ps if q == p and s == "ok")
-        n_err = sum(1 for q, s in pairs_ps if q == p and s == "error")
+        n_ok = status_counts.get((p, "ok"), 0)
+        n_err = status_counts.get((p, "error"), 0)
         row = all_rows.get(p)
         if row is None:
             problems.append(f"summary.csv has no 'all' row for planner {p}")
@@ -676,12 +704,22 @@ def severity_order(runs: dict[str, list[Any]]) -> list[int]:
     return sorted(range(len(runs["run_id"])), key=key)
 
 
+def trace_steps(n_rows: int, n_times: int) -> int:
+    """Time steps an embedded trace keeps at most: ``MAX_TRACE_STEPS``, fewer when its
+    vehicles would make more than ``MAX_TRACE_ROWS`` rows (rows per step the mean of
+    the trace's, rounded up), never fewer than 2 (the first and last step)."""
+    per_step = math.ceil(n_rows / max(n_times, 1))
+    return max(2, min(MAX_TRACE_STEPS, MAX_TRACE_ROWS // max(per_step, 1)))
+
+
 def _thin_trace(cols: dict[str, list[Any]]) -> dict[str, list[Any]]:
-    """Keep at most ``MAX_TRACE_STEPS`` time steps (every k-th) and round the numbers."""
+    """Keep at most :func:`trace_steps` time steps (every k-th, the first and the last
+    kept) and round the numbers."""
     times = sorted(set(cols["t_s"]))
-    keep_all = len(times) <= MAX_TRACE_STEPS
+    max_steps = trace_steps(len(cols["t_s"]), len(times))
+    keep_all = len(times) <= max_steps
     if not keep_all:
-        stride = math.ceil((len(times) - 1) / (MAX_TRACE_STEPS - 1))
+        stride = math.ceil((len(times) - 1) / (max_steps - 1))
         kept = set(times[::stride]) | {times[-1]}
     idx = [i for i, t in enumerate(cols["t_s"]) if keep_all or t in kept]
     out: dict[str, list[Any]] = {}
@@ -796,6 +834,14 @@ class DashboardData:
     references: dict[str, Any] | None = None  # reference_panel(...)
     boundary: dict[str, Any] | None = None  # dashboards.boundary.boundary_panel(...)
     panels: list[str] = field(default_factory=list)  # self-contained <section>s, in order
+    n_runs: int = 0  # runs in the batch (``runs`` may hold fewer: see ``aggregated``)
+    #: ``None`` when ``runs`` holds every run; else what the page draws instead of
+    #: recounting rows (:func:`aggregates`)
+    aggregated: dict[str, Any] | None = None
+    #: why each embedded row is there ("worst", "traced", "sample"; "" when all are)
+    row_kind: list[str] = field(default_factory=list)
+    #: indices of ``runs`` worst first (:func:`severity_order`), the run table's order
+    table_order: list[int] = field(default_factory=list)
 
     def payload(self) -> dict[str, Any]:
         columns = list(self.runs)
@@ -823,6 +869,10 @@ class DashboardData:
                 "ttc_clip_s": TTC_CLIP_S,
                 "references": self.references,
                 "boundary": self.boundary,
+                "n_runs": self.n_runs or len(self.runs.get("run_id", [])),
+                "aggregated": self.aggregated,
+                "row_kind": self.row_kind,
+                "table_order": self.table_order,
             }
         )
 
@@ -838,8 +888,132 @@ def _jsonable(obj: Any) -> Any:
     return obj
 
 
+def _traced_run_ids(results_dir: Path) -> set[str]:
+    """Run ids with a ``traces/<run_id>.csv`` file (one listing of the folder)."""
+    trace_dir = results_dir / "traces"
+    if not trace_dir.is_dir():
+        return set()
+    return {
+        f.name[: -len(".csv")]
+        for f in os.scandir(trace_dir)
+        if f.name.endswith(".csv") and f.is_file()
+    }
+
+
+def digest_runs(results_dir: Path, manifest: dict[str, Any] | None, traced: set[str]) -> RunsDigest:
+    """Stream ``runs.csv`` (:func:`dashboards.aggregate.iter_runs`) into a
+    :class:`~dashboards.aggregate.RunsDigest`: the columns the counts and the maps
+    need for every run, every row while there are at most :data:`MAX_PAGE_RUNS`,
+    the :data:`N_WORST_RUNS` worst, the :data:`MAX_TRACES` worst traced runs and the
+    seeded sample of :data:`N_SAMPLE_RUNS`.
+
+    Raises
+    ------
+    ValueError
+        If ``runs.csv`` is missing, holds no row or a row is refused.
+    """
+    keep = [
+        "planner",
+        "status",
+        "outcome",
+        "collision",
+        "safe_stop",
+        "scenario_index",
+        "network",
+        "ego_speed_mps",
+        *((manifest or {}).get("swept") or scenario_parameter_columns()),
+        *metric_columns(),
+    ]
+    keep = [c for c in dict.fromkeys(keep) if c in RunResult.model_fields or c == "scenario_index"]
+    digest = RunsDigest(
+        keep,
+        traced,
+        n_all=MAX_PAGE_RUNS,
+        n_worst=N_WORST_RUNS,
+        n_traced=MAX_TRACES,
+        n_sample=N_SAMPLE_RUNS,
+    )
+    for chunk in iter_runs(results_dir):
+        digest.add(chunk)
+    if digest.n == 0:
+        raise ValueError(f"{results_dir / RUNS_CSV}: the file is empty (no rows)")
+    return digest
+
+
+def _columns(frame: pd.DataFrame) -> dict[str, list[Any]]:
+    return {c: frame[c].tolist() for c in frame.columns if c != "_position"}
+
+
+def _distinct(frame: pd.DataFrame) -> dict[str, list[Any]]:
+    """Each column's distinct values in order of appearance (NaN once)."""
+    return {c: pd.unique(frame[c].astype(object)).tolist() for c in frame.columns}
+
+
+def shown_runs(digest: RunsDigest) -> tuple[pd.DataFrame, list[str]]:
+    """The rows an aggregated page embeds, worst first: the worst runs, the traced
+    runs the page may draw, then the seeded sample (a run once), with why each is
+    there."""
+    parts, kinds = [], []
+    for kind, top in (
+        ("worst", digest.worst),
+        ("traced", digest.worst_traced),
+        ("sample", digest.sample),
+    ):
+        if top.rows is not None:
+            parts.append(top.rows)
+            kinds += [kind] * len(top.rows)
+    frame = pd.concat(parts, ignore_index=True).assign(_kind=kinds)
+    frame = frame.drop_duplicates("run_id", keep="first")
+    order = np.lexsort(severity_keys(frame, frame["_position"].to_numpy())[::-1])
+    frame = frame.iloc[order].reset_index(drop=True)
+    return frame.drop(columns=["_kind"]), frame["_kind"].tolist()
+
+
+def aggregates(
+    frame: pd.DataFrame,
+    planners: list[str],
+    bins: dict[str, dict[str, Any]],
+) -> dict[str, Any]:
+    """What an aggregated page draws, from every run (``frame``: the digest's columns):
+
+    - ``counts[planner]``: ``n`` (runs), ``n_ok``, ``n_error``, ``collision`` and
+      ``safe_stop`` (ok runs with each), ``outcomes`` (runs per value of the outcome
+      column, every run);
+    - ``maps``: :func:`dashboards.aggregate.map_counts` over ``bins``;
+    - ``boxes``: :func:`dashboards.aggregate.metric_boxes`, and ``ttc_above_clip``:
+      ok runs whose ``min_ttc_s`` exceeds :data:`TTC_CLIP_S`, ``ttc_min``: the
+      smallest ``min_ttc_s`` of the ok runs.
+    """
+    ok = frame["status"] == "ok"
+    counts: dict[str, Any] = {}
+    for p in planners:
+        mine = frame["planner"] == p
+        outcomes = frame.loc[mine, "outcome"].astype(object).value_counts()
+        counts[p] = {
+            "n": int(mine.sum()),
+            "n_ok": int((mine & ok).sum()),
+            "n_error": int((mine & ~ok).sum()),
+            "collision": int((mine & ok & (frame["collision"] == True)).sum()),  # noqa: E712
+            "safe_stop": int((mine & ok & (frame["safe_stop"] == True)).sum()),  # noqa: E712
+            "outcomes": {str(k): int(v) for k, v in outcomes.items()},
+        }
+    ttc = pd.to_numeric(frame.loc[ok & frame["planner"].isin(planners), "min_ttc_s"])
+    ttc = ttc[np.isfinite(ttc)]
+    return {
+        "counts": counts,
+        "maps": map_counts(frame, planners, bins),
+        "boxes": metric_boxes(frame, planners),
+        "ttc_above_clip": int((ttc > TTC_CLIP_S).sum()),
+        "ttc_min": float(ttc.min()) if len(ttc) else None,
+    }
+
+
 def load_results(results_dir: Path) -> DashboardData:
     """Read and check every file of a results folder.
+
+    ``runs.csv`` is streamed in chunks (:func:`digest_runs`): a batch of at most
+    :data:`MAX_PAGE_RUNS` runs embeds every row; a larger one embeds
+    :func:`aggregates` of every run and the rows :func:`shown_runs` picks.
 
     Raises
     ------
@@ -851,8 +1025,13 @@ def load_results(results_dir: Path) -> DashboardData:
     if not results_dir.is_dir():
         raise ValueError(f"{results_dir}: results folder does not exist")
     manifest = read_manifest(results_dir / "manifest.json")
-    runs = read_runs(results_dir)
-    n_planners = len(set(runs["planner"]))
+    traced = _traced_run_ids(results_dir)
+    digest = digest_runs(results_dir, manifest, traced)
+    frame = digest.frame()
+    everything = digest.all_rows()
+    distinct = _distinct(frame)
+    planners_present = distinct["planner"]
+    n_planners = len(planners_present)
 
     summary_path = results_dir / "summary.csv"
     comparison_path = results_dir / "comparison.csv"
@@ -881,29 +1060,47 @@ def load_results(results_dir: Path) -> DashboardData:
         if scratch is not None:
             shutil.rmtree(scratch, ignore_errors=True)
 
-    planners = planner_order(runs, manifest, summary)
-    swept = swept_parameters(runs, manifest)
+    planners = planner_order({"planner": planners_present}, manifest, summary)
+    swept = swept_parameters(distinct, manifest)
     if manifest is not None:
-        ignored = [p for p in manifest.get("swept", []) if p not in runs]
+        ignored = [p for p in manifest.get("swept", []) if p not in distinct]
         if ignored:
             notes.append(f"swept parameters without a runs.csv column: {', '.join(ignored)}")
-    bins = {p: bins_from_summary(summary, p) or parameter_bins(runs[p]) for p in swept}
+    bins = {p: bins_from_summary(summary, p) or parameter_bins(distinct[p]) for p in swept}
+
+    if everything is not None:
+        runs = _columns(everything)
+        row_kind: list[str] = []
+        table_order = severity_order(runs)
+        aggregated = None
+    else:
+        shown, row_kind = shown_runs(digest)
+        runs = _columns(shown)
+        table_order = list(range(len(shown)))
+        aggregated = aggregates(frame, planners, bins)
+        n_sample = row_kind.count("sample")
+        notes.append(
+            f"{digest.n} runs: the charts count every run; the run table and the explorer "
+            f"hold {len(shown)} of them (the {row_kind.count('worst')} worst, "
+            f"{row_kind.count('traced')} more traced runs and a seeded sample of {n_sample}); "
+            "every run is in runs.csv"
+        )
 
     traces: dict[str, dict[str, list[Any]]] = {}
-    trace_dir = results_dir / "traces"
-    if trace_dir.is_dir():
-        n_files = 0
-        for i in severity_order(runs):
-            run_id = runs["run_id"][i]
-            path = trace_dir / f"{run_id}.csv"
-            if path.is_file():
-                n_files += 1
-                if len(traces) < MAX_TRACES:
-                    traces[run_id] = _thin_trace(read_trace(path))
-        if n_files > MAX_TRACES:
-            notes.append(
-                f"{n_files} traces in the folder; the {MAX_TRACES} worst runs' are embedded"
-            )
+    n_rows = 0
+    if digest.worst_traced.rows is not None:
+        for run_id in digest.worst_traced.rows["run_id"].tolist():
+            if len(traces) >= MAX_TRACES or n_rows >= MAX_TRACE_ROWS_TOTAL:
+                break
+            trace = _thin_trace(read_trace(results_dir / "traces" / f"{run_id}.csv"))
+            n_rows += len(trace["t_s"])
+            traces[run_id] = trace
+    n_files = digest.n_traced_rows
+    if n_files > len(traces):
+        notes.append(
+            f"{n_files} traces in the folder; the {len(traces)} worst runs' are embedded"
+            f" (at most {MAX_TRACES} traces, {MAX_TRACE_ROWS_TOTAL} trace rows)"
+        )
 
     meta = {
         "results_dir": results_dir.resolve().name,
@@ -915,8 +1112,15 @@ def load_results(results_dir: Path) -> DashboardData:
             if key in manifest:
                 meta[key] = manifest[key]
     title = str((manifest or {}).get("name") or results_dir.resolve().name)
-    roads, road_notes = lane_widths(runs, manifest)
+    roads, road_notes = lane_widths({"network": distinct["network"]}, manifest)
     notes.extend(road_notes)
+    status_counts = {
+        (str(p), str(st)): int(n)
+        for (p, st), n in frame.groupby(["planner", "status"], observed=True).size().items()
+    }
+    paper = everything is not None and is_paper_table(_columns(everything), manifest)
+    references = manifest_references(manifest, planners)
+    ref_columns = ["scenario_index", "planner", "status", "collision", *swept]
     return DashboardData(
         title=title,
         runs=runs,
@@ -925,15 +1129,24 @@ def load_results(results_dir: Path) -> DashboardData:
         planners=planners,
         swept=swept,
         bins=bins,
-        paper_table=is_paper_table(runs, manifest),
+        paper_table=paper,
         lane_widths_m=roads,
         traces=traces,
-        stale=statistics_consistent(runs, planners, summary, comparison),
+        stale=statistics_consistent(status_counts, planners, summary, comparison),
         notes=notes,
         meta=meta,
-        references=reference_panel(runs, planners, manifest_references(manifest, planners), swept),
+        references=reference_panel(
+            {c: frame[c].astype(object).tolist() for c in ref_columns} if references else {},
+            planners,
+            references,
+            swept,
+        ),
         boundary=boundary_panel(results_dir),
         panels=[p for p in (sensitivity_section(results_dir),) if p],
+        n_runs=digest.n,
+        aggregated=aggregated,
+        row_kind=row_kind,
+        table_order=table_order,
     )
 
 
