@@ -6,6 +6,9 @@
 //     half   = z / (1 + z^2 / n) * sqrt(p (1 - p) / n + z^2 / (4 n^2)),  p = k / n;
 //   exact two-sided McNemar p-value on the discordant pairs b (a only), c (b only):
 //     p = min(1, 2 * sum_{i <= min(b, c)} C(b + c, i) / 2^(b + c)), 1 when b + c = 0.
+// A batch above the build's MAX_PAGE_RUNS embeds D.aggregated (counts, map cells and box
+// statistics of every run, computed by the build) and only some rows (D.row_kind says
+// why each is there); the charts then draw the counts, and only the planner filter applies.
 // Holm's step-down adjustment of the m McNemar p-values of the comparison table:
 //   sorted p_(1) <= ... <= p_(m): adj_(i) = max_{j <= i} min(1, (m - j + 1) p_(j)).
 "use strict";
@@ -28,7 +31,9 @@ const ROWS = D.runs.run_id.map((_, i) => {
   for (const c of D.columns) row[c] = D.runs[c][i];
   return row;
 });
-const STATE = { planners: new Set(D.planners), ranges: {}, choices: {} };
+const STATE = { planners: new Set(D.planners), ranges: {}, choices: {}, page: 0 };
+const AGG = D.aggregated;
+const TABLE_PAGE_ROWS = 50;
 
 function label(col) { return D.labels[col] || col; }
 // chart titles sit left, clear of the mode bar on the right
@@ -121,6 +126,19 @@ function plannerStats(rows, planner) {
   const out = { planner, n: ok.length, n_error: mine.length - ok.length };
   for (const o of OUTCOMES) {
     const w = wilson(ok.filter((r) => r[o] === true).length, ok.length);
+    out[`${o}_rate`] = w.rate;
+    out[`${o}_ci_low`] = w.lo;
+    out[`${o}_ci_high`] = w.hi;
+  }
+  return out;
+}
+
+// plannerStats from the build's counts of every run (an aggregated page)
+function plannerStatsFromCounts(planner) {
+  const c = AGG.counts[planner];
+  const out = { planner, n: c.n_ok, n_error: c.n_error };
+  for (const o of OUTCOMES) {
+    const w = wilson(c[o], c.n_ok);
     out[`${o}_rate`] = w.rate;
     out[`${o}_ci_low`] = w.lo;
     out[`${o}_ci_high`] = w.hi;
@@ -245,6 +263,10 @@ const RUN_OUTCOME_COLOR = {
 };
 
 function outcomeShares(rows, planner) {
+  if (AGG) {
+    const c = AGG.counts[planner];
+    return { n: c.n, counts: Object.fromEntries(RUN_OUTCOMES.map((o) => [o, c.outcomes[o] || 0])) };
+  }
   const mine = rows.filter((r) => r.planner === planner);
   const counts = Object.fromEntries(RUN_OUTCOMES.map((o) => [o, 0]));
   for (const r of mine) if (r.outcome in counts) counts[r.outcome] += 1;
@@ -277,12 +299,14 @@ function renderHeadline(f) {
   const useFile = !f.paramActive && D.stale.length === 0;
   const planners = visiblePlanners();
   const stats = planners.map((p) => {
-    if (!useFile) return plannerStats(f.rows, p);
+    if (!useFile) return AGG ? plannerStatsFromCounts(p) : plannerStats(f.rows, p);
     return D.summary.find((r) => r.planner === p && r.group === "all");
   });
   document.getElementById("headline-source").textContent = useFile
     ? "Rates and 95 % Wilson intervals from summary.csv; comparison from comparison.csv."
-    : "Recomputed in the page for the filtered runs (95 % Wilson intervals; exact McNemar).";
+    : AGG ? "Rates recomputed from the counts of every run (95 % Wilson intervals); "
+      + "comparison from comparison.csv."
+      : "Recomputed in the page for the filtered runs (95 % Wilson intervals; exact McNemar).";
   const traces = OUTCOMES.map((o, j) => {
     const y = stats.map((s) => s[`${o}_rate`]);
     const lo = stats.map((s) => s[`${o}_ci_low`]);
@@ -329,7 +353,7 @@ function renderHeadline(f) {
       for (const o of OUTCOMES) {
         const a = planners[i];
         const b = planners[j];
-        pairs.push(useFile
+        pairs.push(useFile || AGG
           ? D.comparison.find((r) => r.planner_a === a && r.planner_b === b && r.outcome === o)
             || D.comparison.find((r) => r.planner_a === b && r.planner_b === a && r.outcome === o)
           : pairStats(f.rows, a, b, o));
@@ -372,8 +396,14 @@ function binIndex(param, v) {
 function mapGrid(rows, planner, xp, yp, outcome) {
   const xl = D.bins[xp].labels;
   const yl = yp ? D.bins[yp].labels : ["all"];
-  const k = yl.map(() => xl.map(() => 0));
-  const n = yl.map(() => xl.map(() => 0));
+  let k = yl.map(() => xl.map(() => 0));
+  let n = yl.map(() => xl.map(() => 0));
+  if (AGG) {
+    const cells = AGG.maps[xp][yp || ""][planner];
+    k = cells[outcome];
+    n = cells.n;
+    rows = [];
+  }
   for (const r of rows) {
     if (r.planner !== planner || r.status !== "ok") continue;
     const xi = binIndex(xp, r[xp]);
@@ -400,7 +430,8 @@ function renderMaps(f) {
   if (yp === xp) yp = null;
   const outcome = document.getElementById("map-outcome").value;
   note.textContent = "Cells: " + OUTCOME_LABEL[outcome] + " of the ok runs in the cell (k/n). "
-    + "Continuous parameters in equal-width bins over the batch's range.";
+    + "Continuous parameters in equal-width bins over the batch's range."
+    + (AGG ? ` Counted over all ${D.n_runs} runs when the page was built.` : "");
   const planners = visiblePlanners();
   const wanted = planners.map((p) => `map-${D.planners.indexOf(p)}`);
   for (const child of [...grid.children]) {
@@ -571,6 +602,7 @@ function renderDistributions(f) {
       div.className = "chart";
       grid.appendChild(div);
     }
+    if (AGG) return renderBoxesFromStats(div, m, planners, notes);
     const traces = planners.map((p) => {
       const y = f.rows.filter((r) => r.planner === p && r.status === "ok" && isNum(r[m]))
         .map((r) => r[m]);
@@ -603,6 +635,85 @@ function renderDistributions(f) {
   });
   document.getElementById("dist-note").textContent = notes.join(" ");
   return promises;
+}
+
+// box plots of an aggregated page: the build's quartiles, whiskers and means of every ok run
+function renderBoxesFromStats(div, m, planners, notes) {
+  const traces = planners.filter((p) => AGG.boxes[m][p]).map((p) => {
+    const b = AGG.boxes[m][p];
+    return {
+      type: "box", name: p, x: [p], q1: [b.q1], median: [b.median], q3: [b.q3],
+      lowerfence: [b.lowerfence], upperfence: [b.upperfence], mean: [b.mean],
+      marker: { color: colorOf(p) }, boxpoints: false,
+      hovertemplate: `${p}: n = ${b.n}, min ${fmt(b.min)}, max ${fmt(b.max)}<extra></extra>`,
+    };
+  });
+  const layout = {
+    title: chartTitle(label(m)), showlegend: false,
+    xaxis: { title: { text: "planner" }, type: "category" },
+    yaxis: { title: { text: label(m) } }, margin: { t: 45 },
+  };
+  if (m === "min_ttc_s") {
+    const above = AGG.ttc_above_clip;
+    const total = planners.reduce((s, p) => s + (AGG.boxes[m][p] ? AGG.boxes[m][p].n : 0), 0);
+    div.dataset.clipped = String(above);
+    if (above > 0) {
+      layout.yaxis.range = [Math.min(0, isNum(AGG.ttc_min) ? AGG.ttc_min : 0), D.ttc_clip_s];
+      const text = `${above} of ${total} runs above ${D.ttc_clip_s} s (not closing in) `
+        + "lie above the chart; the boxes use every run.";
+      layout.annotations = [{ text, xref: "paper", yref: "paper", x: 0, y: 1.0,
+        xanchor: "left", yanchor: "bottom", showarrow: false, font: { size: 10 } }];
+      layout.margin = { t: 60 };
+      notes.push(`${label(m)}: ${text}`);
+    }
+  }
+  return Plotly.react(div, traces, layout, PLOT_CONFIG);
+}
+
+// ------------------------------------------------------------------ run table
+const TABLE_COLUMNS = ["impact_speed_mps", "min_distance_m", "min_ttc_s"];
+function outcomeText(row) {
+  return row.status !== "ok" ? "error" : String(row.outcome || "").replace(/_/g, " ");
+}
+
+function renderRunTable(f) {
+  const passing = new Set(f.rows.map((r) => r.run_id));
+  const order = D.table_order.map((i) => ROWS[i]).filter((r) => passing.has(r.run_id));
+  const pages = Math.max(1, Math.ceil(order.length / TABLE_PAGE_ROWS));
+  STATE.page = Math.min(Math.max(0, STATE.page), pages - 1);
+  const rows = order.slice(STATE.page * TABLE_PAGE_ROWS, (STATE.page + 1) * TABLE_PAGE_ROWS);
+  const kind = new Map(D.row_kind.map((k, i) => [D.runs.run_id[i], k]));
+  const header = ["run", "planner", "outcome", ...TABLE_COLUMNS.map(label), ...D.swept.map(label)];
+  if (AGG) header.push("shown as");
+  fillTable(document.getElementById("table-runs"), [header.map((text) => ({ text }))],
+    rows.map((r) => {
+      const cells = [cell("td", r.run_id), cell("td", r.planner), cell("td", outcomeText(r)),
+        ...TABLE_COLUMNS.map((c) => cell("td", fmt(r[c], 2), r[c])),
+        ...D.swept.map((c) => (isNum(r[c]) ? cell("td", fmt(r[c], 3), r[c]) : cell("td", String(r[c]))))];
+      if (AGG) cells.push(cell("td", kind.get(r.run_id) || ""));
+      return cells;
+    }));
+  document.getElementById("runs-page").textContent = `page ${STATE.page + 1} of ${pages}`;
+  document.getElementById("runs-prev").disabled = STATE.page === 0;
+  document.getElementById("runs-next").disabled = STATE.page >= pages - 1;
+  const worst = D.row_kind.filter((k) => k === "worst").length;
+  const sample = D.row_kind.filter((k) => k === "sample").length;
+  document.getElementById("runs-note").textContent = AGG
+    ? `${ROWS.length} of the batch's ${D.n_runs} runs, worst first (collisions by impact speed, `
+      + `errors, no safe stop, then by smallest distance and TTC): the ${worst} worst runs of `
+      + `the batch, its traced runs the explorer draws, and a seeded sample of ${sample} `
+      + `(${order.length} of them pass the planner filter). Every run is in runs.csv.`
+    : `${order.length} runs pass the filters, worst first (collisions by impact speed, errors, `
+      + "no safe stop, then by smallest distance and TTC).";
+}
+
+function buildRunTableControls() {
+  document.getElementById("runs-prev").addEventListener("click", () => {
+    STATE.page -= 1; renderRunTable(filtered());
+  });
+  document.getElementById("runs-next").addEventListener("click", () => {
+    STATE.page += 1; renderRunTable(filtered());
+  });
 }
 
 // ------------------------------------------------------------------ paper table
@@ -932,7 +1043,16 @@ function buildFilters() {
     box.appendChild(lab);
   });
   const params = document.getElementById("filter-params");
-  for (const p of D.swept) {
+  if (AGG) {
+    const note = document.createElement("p");
+    note.className = "meta";
+    note.id = "filter-params-note";
+    note.textContent = `The batch holds ${D.n_runs} runs: the charts draw counts of every run `
+      + "made when the page was built, so only the planner filter applies. The outcome maps "
+      + "split the runs by parameter; runs.csv holds every run.";
+    params.appendChild(note);
+  }
+  for (const p of AGG ? [] : D.swept) {
     const fs = document.createElement("fieldset");
     const legend = document.createElement("legend");
     legend.textContent = label(p);
@@ -1035,8 +1155,11 @@ function track(promises) {
 
 function render() {
   const f = filtered();
+  const shownRuns = AGG ? visiblePlanners().reduce((s, p) => s + AGG.counts[p].n, 0)
+    : f.rows.length;
   document.getElementById("filter-count").textContent =
-    `${f.rows.length} of ${ROWS.length} runs shown.`;
+    `${shownRuns} of ${D.n_runs} runs shown.`;
+  renderRunTable(f);
   const promises = [
     ...renderHeadline(f), ...renderOutcomeShares(f), ...renderMaps(f), ...renderDistributions(f),
     ...renderExplorerOptions(f), ...renderReferences(),
@@ -1047,7 +1170,7 @@ function render() {
 
 function buildHeader() {
   const m = D.meta;
-  const parts = [`${ROWS.length} runs`, `planners: ${D.planners.join(", ")}`];
+  const parts = [`${D.n_runs} runs`, `planners: ${D.planners.join(", ")}`];
   if (D.swept.length) parts.push(`swept: ${D.swept.join(", ")}`);
   if (m.created_utc) parts.push(`created ${m.created_utc}`);
   if (m.spec_hash) parts.push(`spec ${String(m.spec_hash).slice(0, 12)}`);
@@ -1073,4 +1196,5 @@ buildHeader();
 buildFilters();
 buildMapControls();
 buildReferenceControls();
+buildRunTableControls();
 render().then(() => { window.dashboardReady = true; });
