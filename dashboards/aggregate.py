@@ -101,13 +101,17 @@ def _typed_column(
         if not col.nullable:
             return pd.Series(true.to_numpy(), index=cells.index, dtype="bool")
         return pd.Series(np.where(empty, None, true), index=cells.index, dtype=object)
-    numbers = pd.to_numeric(text.where(~empty, "nan"), errors="coerce")
-    unparsed = numbers.isna() & ~empty
-    if unparsed.any():  # "nan", "inf" and the like: the rare cells Python's parser decides
-        for i in np.flatnonzero(unparsed.to_numpy()):
+    kind = "float64" if col.kind == "float" else "int64"
+    cells_ = text.to_numpy(dtype=object).copy()
+    cells_[empty.to_numpy()] = "nan" if col.kind == "float" else "0"
+    try:  # Python's float / int of every cell (numpy calls them on an object array)
+        numbers = cells_.astype(kind)
+    except (ValueError, TypeError):
+        parse_one = float if col.kind == "float" else int
+        for i, cell in enumerate(cells_):
             try:
-                value = int(text.iloc[i]) if col.kind == "int" else float(text.iloc[i])
-            except ValueError:
+                parse_one(cell)
+            except (ValueError, TypeError):
                 raise _bad_cell(
                     path,
                     str(run_ids.iloc[i]),
@@ -115,14 +119,9 @@ def _typed_column(
                     str(text.iloc[i]),
                     "an integer" if col.kind == "int" else "a number",
                 ) from None
-            numbers.iloc[i] = value
-    if col.kind == "float":
-        return numbers.astype("float64")
-    whole = text.str.strip().str.fullmatch(r"[+-]?\d+") | empty
-    if not whole.all():
-        raise fail(~whole, "an integer")
-    if not col.nullable:
-        return numbers.astype("int64")
+        raise
+    if col.kind == "float" or not col.nullable:
+        return pd.Series(numbers, index=cells.index, dtype=kind)
     return pd.Series(
         [None if e else int(v) for e, v in zip(empty, numbers, strict=True)],
         index=cells.index,

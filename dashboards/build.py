@@ -338,16 +338,20 @@ def _float_column(path: Path, column: str, cells: pd.Series) -> list[float]:
     """A float column of text cells: an empty cell ``NaN``, every other cell what
     ``float`` makes of it (vectorised; the cells numpy does not parse go through
     ``float``)."""
-    text = cells.astype(object).map(lambda c: c.strip() if isinstance(c, str) else "")
-    values = pd.to_numeric(text.where(text != "", "nan"), errors="coerce").astype("float64")
-    for i in np.flatnonzero((values.isna() & (text != "")).to_numpy()):
-        try:
-            values.iloc[i] = float(text.iloc[i])
-        except ValueError:
-            raise ValueError(
-                f"{path}: column {column}, row {i + 1}: {text.iloc[i]!r} is not a valid float"
-            ) from None
-    return values.tolist()
+    text = cells.astype(object).to_numpy().copy()
+    empty = np.array([not isinstance(c, str) or not c.strip() for c in text], dtype=bool)
+    text[empty] = "nan"
+    try:  # Python's float of every cell (numpy calls it on an object array)
+        return text.astype("float64").tolist()  # type: ignore[no-any-return]
+    except ValueError:
+        for i, c in enumerate(text):
+            try:
+                float(c)
+            except ValueError:
+                raise ValueError(
+                    f"{path}: column {column}, row {i + 1}: {c.strip()!r} is not a valid float"
+                ) from None
+        raise
 
 
 def _parse_cell(cell: str, kind: ColumnKind, nullable: bool) -> Any:
