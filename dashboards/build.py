@@ -18,13 +18,25 @@ CSV, unknown or missing columns, or a value of the wrong type raise a
 page is written atomically (a temporary file in the target folder, then
 ``os.replace``), so a failure never leaves a half-written page.
 
-The page embeds the run rows, the statistics files and the kept traces as JSON
-and draws every chart with Plotly (inlined, so it opens offline). Filters by
-planner and by parameter range are applied in the browser to the embedded rows;
-with no parameter filter active the headline numbers are those of
-``summary.csv`` / ``comparison.csv``, otherwise they are recomputed in the page
-(95 % Wilson intervals, exact two-sided McNemar test), the same definitions as
-the batch layer's.
+The page embeds the statistics files, the kept traces and run rows as JSON and
+draws every chart with Plotly (inlined, so it opens offline). ``runs.csv`` is read
+in chunks (:func:`dashboards.aggregate.iter_runs`, the one reader), so the build's
+time and memory grow linearly with the runs and the page does not grow at all:
+
+- A batch of at most :data:`MAX_PAGE_RUNS` runs embeds every row. Filters by
+  planner and by parameter range are applied in the browser to the rows; with no
+  parameter filter active the headline numbers are those of ``summary.csv`` /
+  ``comparison.csv``, otherwise they are recomputed in the page (95 % Wilson
+  intervals, exact two-sided McNemar test), the same definitions as the batch
+  layer's.
+- A larger batch embeds :func:`aggregates` of every run, computed here (counts per
+  planner and outcome, the outcome maps' cells for every pair of swept parameters,
+  the box statistics of every metric), and the rows of :func:`shown_runs`: the
+  :data:`N_WORST_RUNS` worst (:func:`severity_order`), the traced runs the explorer
+  may draw and a seeded sample of :data:`N_SAMPLE_RUNS` (the smallest keyed hashes
+  of the run ids: the same runs at every build). Only the planner filter applies
+  (the counts cannot be re-cut in the page); the run table says what it holds and
+  that ``runs.csv`` has the rest.
 
 Choices made here (the contract is silent):
 
@@ -49,8 +61,15 @@ Choices made here (the contract is silent):
 - Traces are embedded for at most ``MAX_TRACES`` runs, worst first
   (:func:`severity_order`: collisions by impact speed, then errors, then runs
   without a safe stop, then by smallest distance and TTC), thinned to at most
-  ``MAX_TRACE_STEPS`` time steps each (the first and last step always kept) and
-  rounded to ``TRACE_DECIMALS`` decimals (1 mm), to keep the page small.
+  ``MAX_TRACE_STEPS`` time steps each (the first and last step always kept), fewer
+  when the trace's vehicles would make more than ``MAX_TRACE_ROWS`` rows
+  (:func:`trace_steps`), and rounded to ``TRACE_DECIMALS`` decimals (1 mm); the
+  traces stop once ``MAX_TRACE_ROWS_TOTAL`` rows are embedded (a note counts them).
+  Measured on the traffic study's rows: a trace row is about 60 bytes of JSON and a
+  run row about 0.8 kB, so the traces stay under about 8 MB, the rows of a
+  ``MAX_PAGE_RUNS`` batch about 4 MB, beside 4.6 MB of inlined Plotly and the
+  statistics files (0.7 MB for the traffic study's 7 swept parameters).
+- Every page has a run table, worst first, 50 rows a page.
 - Plotly is inlined (``plotly_js="inline"``, the page opens anywhere offline) or
   written once as ``plotly.min.js`` beside the page (``"external"``, a page of
   the data alone that still opens offline from its folder).
