@@ -165,7 +165,39 @@ def iter_runs(results_dir: Path, chunk_rows: int = READ_CHUNK_ROWS) -> Iterator[
     batch: list[str] = []
     numbers: list[int] = []
 
+    fast_types = {
+        n: ("float64" if types_[n].kind == "float" else "int64")
+        for n in names
+        if types_[n].kind == "float" or (types_[n].kind == "int" and not types_[n].nullable)
+    }
+    strict_floats = [n for n in names if types_[n].kind == "float" and not types_[n].nullable]
+
+    def parse_fast() -> pd.DataFrame | None:
+        """The chunk with its numbers parsed by pandas' C parser (its default precision
+        gives Python's float of a cell the batch layer wrote; the reader's test compares
+        every value); ``None`` when anything looks amiss (a cell
+        the C parser refuses, an empty cell where none may be, a short line), so that
+        :func:`parse` finds and names it."""
+        try:
+            frame = pd.read_csv(
+                io.StringIO(header_text + "".join(batch)),
+                dtype={n: fast_types.get(n, str) for n in header},
+                keep_default_na=False,
+                na_values={n: [""] for n in fast_types if fast_types[n] == "float64"},
+            )
+        except (ValueError, TypeError, OverflowError):
+            return None
+        text = [n for n in frame.columns if n not in fast_types]
+        if len(frame) != len(batch) or frame[text].isna().to_numpy().any():
+            return None
+        if strict_floats and frame[strict_floats].isna().to_numpy().any():
+            return None
+        return frame
+
     def parse() -> pd.DataFrame:
+        fast = parse_fast()
+        if fast is not None:
+            return typed(fast)
         frame = pd.read_csv(
             io.StringIO(header_text + "".join(batch)),
             dtype=str,
@@ -176,6 +208,9 @@ def iter_runs(results_dir: Path, chunk_rows: int = READ_CHUNK_ROWS) -> Iterator[
             sizes = [len(next(csv.reader(io.StringIO(r)))) for r in batch]
             line = next((n for n, s in zip(numbers, sizes, strict=True) if s != len(header)), 0)
             raise ValueError(f"{path}: line {line} has another number of fields than the header")
+        return typed(frame)
+
+    def typed(frame: pd.DataFrame) -> pd.DataFrame:
         if checked:
             frame = frame.drop(columns=[RECORD_CHECK])
         ids = frame["run_id"].astype(object)
@@ -188,6 +223,9 @@ def iter_runs(results_dir: Path, chunk_rows: int = READ_CHUNK_ROWS) -> Iterator[
         seen.update(ids.tolist())
         out: dict[str, pd.Series] = {}
         for name, col in types_.items():
+            if name in frame and frame[name].dtype in ("float64", "int64"):
+                out[name] = frame[name].astype(frame[name].dtype)
+                continue
             cells = (
                 frame[name]
                 if name in frame
@@ -258,6 +296,9 @@ class _TopRows:
     def add(self, rows: pd.DataFrame, keys: np.ndarray) -> None:
         if self.k <= 0 or rows.empty:
             return
+        if len(rows) > self.k:  # the chunk's own best first: concatenate k rows, not all
+            best = _order(keys)[: self.k]
+            rows, keys = rows.iloc[best].reset_index(drop=True), keys[:, best]
         if self.rows is not None:
             rows = pd.concat([self.rows, rows], ignore_index=True)
             keys = np.hstack([self.keys, keys])

@@ -493,11 +493,40 @@ def read_manifest(path: Path) -> dict[str, Any] | None:
     return manifest
 
 
+def _read_trace_fast(path: Path) -> dict[str, list[Any]] | None:
+    """A trace with its numbers parsed by pandas' C parser; ``None`` if the file is not
+    exactly a trace (other columns, a cell that is not a number, no rows), for
+    :func:`read_trace` to name the problem."""
+    floats = [c for c, k in TRACE_KINDS.items() if k == "float"]
+    try:
+        frame = pd.read_csv(
+            path,
+            dtype={c: ("float64" if c in floats else str) for c in TRACE_KINDS},
+            keep_default_na=False,
+            na_values={c: [""] for c in floats},
+        )
+    except (ValueError, TypeError, OverflowError, pd.errors.ParserError):
+        return None
+    if list(frame.columns) != list(TRACE_KINDS) or frame.empty:
+        return None
+    text = [c for c in TRACE_KINDS if c not in floats]
+    if frame[text].isna().to_numpy().any():
+        return None
+    out: dict[str, list[Any]] = {}
+    for c in TRACE_KINDS:
+        out[c] = frame[c].tolist() if c in floats else frame[c].astype(object).str.strip().tolist()
+    return out
+
+
 def read_trace(path: Path) -> dict[str, list[Any]]:
     """Read and check one ``traces/<run_id>.csv`` (columns exactly ``TRACE_KINDS``)."""
-    frame = _read_csv_text(path)
-    _check_columns(path, frame, list(TRACE_KINDS))
-    cols = _convert(path, frame, {c: (k, True) for c, k in TRACE_KINDS.items()})
+    fast = _read_trace_fast(path)
+    if fast is not None:
+        cols = fast
+    else:
+        frame = _read_csv_text(path)
+        _check_columns(path, frame, list(TRACE_KINDS))
+        cols = _convert(path, frame, {c: (k, True) for c, k in TRACE_KINDS.items()})
     bad = sorted({r for r in cols["role"] if r not in ("ego", "cutter", "traffic")})
     if bad:
         raise ValueError(f"{path}: column role: unknown value(s) {', '.join(bad)}")
@@ -765,7 +794,7 @@ def manifest_references(manifest: dict[str, Any] | None, planners: list[str]) ->
 
 
 def reference_panel(
-    runs: dict[str, list[Any]], planners: list[str], references: list[str], swept: list[str]
+    runs: dict[str, Any], planners: list[str], references: list[str], swept: list[str]
 ) -> dict[str, Any] | None:
     """What the "planners against the reference drivers" panel draws (``None`` without
     references).
@@ -782,28 +811,35 @@ def reference_panel(
     """
     if not references:
         return None
-    first_row: dict[int, int] = {}
-    outcome: dict[str, dict[int, int | None]] = {p: {} for p in planners}
-    for i, (index, planner, status, collided) in enumerate(
-        zip(runs["scenario_index"], runs["planner"], runs["status"], runs["collision"], strict=True)
-    ):
-        first_row.setdefault(index, i)
-        if planner in outcome and index not in outcome[planner]:
-            outcome[planner][index] = (1 if collided is True else 0) if status == "ok" else None
-    order = sorted(first_row)
+    frame = pd.DataFrame(
+        {c: runs[c] for c in ["scenario_index", "planner", "status", "collision", *swept]}
+    )
+    frame = frame.astype({"planner": object, "status": object})
+    firsts = frame.drop_duplicates("scenario_index").sort_values("scenario_index")
+    order = firsts["scenario_index"].tolist()
     scenarios: dict[str, list[Any]] = {"scenario_index": order}
     for param in swept:
-        scenarios[param] = [runs[param][first_row[s]] for s in order]
-    codes = {p: [outcome[p].get(s) for s in order] for p in planners}
+        scenarios[param] = firsts[param].astype(object).tolist()
+    # the first row of a scenario and planner: 1 collided, 0 not, None no ok run
+    mine = frame[frame["planner"].isin(planners)].drop_duplicates(["planner", "scenario_index"])
+    ok = (mine["status"] == "ok").to_numpy()
+    hit = (mine["collision"] == True).to_numpy()  # noqa: E712 (object column)
+    code = np.where(ok, np.where(hit, 1.0, 0.0), np.nan)
+    position = pd.Index(order)
+    grid = np.full((len(planners), len(order)), np.nan)
+    rows = pd.Index(planners).get_indexer(mine["planner"])
+    grid[rows, position.get_indexer(mine["scenario_index"])] = code
+    codes = {p: [None if np.isnan(v) else int(v) for v in grid[i]] for i, p in enumerate(planners)}
     pairs = []
     for ref in references:
+        b = grid[planners.index(ref)]
         for planner in [p for p in planners if p not in references]:
-            both = [(a, b) for a, b in zip(codes[planner], codes[ref], strict=True)]
-            both = [(a, b) for a, b in both if a is not None and b is not None]
-            n_prev = sum(1 for _, b in both if b == 0)
-            k_prev = sum(1 for a, b in both if b == 0 and a == 1)
-            n_beyond = sum(1 for _, b in both if b == 1)
-            k_beyond = sum(1 for a, b in both if b == 1 and a == 0)
+            a = grid[planners.index(planner)]
+            both = ~np.isnan(a) & ~np.isnan(b)
+            n_prev = int((both & (b == 0)).sum())
+            k_prev = int((both & (b == 0) & (a == 1)).sum())
+            n_beyond = int((both & (b == 1)).sum())
+            k_beyond = int((both & (b == 1) & (a == 0)).sum())
             pairs.append(
                 {
                     "planner": planner,
@@ -819,9 +855,10 @@ def reference_panel(
             )
     total = len(order)
     if total > MAX_REFERENCE_SCENARIOS:
-        hit = [k for k in range(total) if any(codes[p][k] == 1 for p in planners)]
-        rest = [k for k in range(total) if not any(codes[p][k] == 1 for p in planners)]
-        keep = sorted((hit + rest)[:MAX_REFERENCE_SCENARIOS])
+        collided = (grid == 1).any(axis=0)
+        hit_k = np.flatnonzero(collided)
+        rest = np.flatnonzero(~collided)
+        keep = sorted(np.concatenate([hit_k, rest])[:MAX_REFERENCE_SCENARIOS].tolist())
         scenarios = {c: [v[k] for k in keep] for c, v in scenarios.items()}
         codes = {p: [v[k] for k in keep] for p, v in codes.items()}
     return {
@@ -1052,7 +1089,15 @@ def load_results(results_dir: Path) -> DashboardData:
     digest = digest_runs(results_dir, manifest, traced)
     frame = digest.frame()
     everything = digest.all_rows()
-    distinct = _distinct(frame)
+    distinct = _distinct(
+        frame[
+            [
+                c
+                for c in frame.columns
+                if c not in metric_columns() or c in scenario_parameter_columns()
+            ]
+        ]
+    )
     planners_present = distinct["planner"]
     n_planners = len(planners_present)
 
@@ -1159,7 +1204,7 @@ def load_results(results_dir: Path) -> DashboardData:
         notes=notes,
         meta=meta,
         references=reference_panel(
-            {c: frame[c].astype(object).tolist() for c in ref_columns} if references else {},
+            {c: frame[c] for c in ref_columns} if references else {},
             planners,
             references,
             swept,
