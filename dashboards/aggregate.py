@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import csv
 import io
+import itertools
 import math
 import zlib
 from collections.abc import Iterator
@@ -48,23 +49,48 @@ _FALSE = frozenset({"false", "0"})
 # --------------------------------------------------------------------------- reading
 
 
-def _records(path: Path) -> Iterator[tuple[int, str]]:
-    """``(line number, record text)`` of the complete records of a CSV file (a record
-    may span lines inside quotes; a last record without its newline is left out)."""
+#: bytes of text :func:`_record_blocks` reads at a time
+READ_BLOCK_BYTES = 8_000_000
+
+
+def _record_blocks(path: Path) -> Iterator[tuple[list[int], list[str]]]:
+    """The complete records of a CSV file in blocks: ``(line numbers, record texts)``. A
+    record may span lines inside quotes; a last record without its newline (or with an
+    open quote) at the end of the file is left out."""
     with path.open(encoding="utf-8", newline="") as fh:
-        pending: list[str] = []
-        start = 0
-        quotes = 0
-        for number, line in enumerate(fh, start=1):
-            if not line.endswith("\n"):
-                return  # half-written last line
-            if not pending:
-                start = number
-            pending.append(line)
-            quotes += line.count('"')
-            if quotes % 2 == 0:
-                yield start, "".join(pending)
-                pending, quotes = [], 0
+        number = 0  # lines before this block
+        carry: list[str] = []  # the lines of a record a block boundary cut
+        while True:
+            lines = fh.readlines(READ_BLOCK_BYTES)
+            if not lines:
+                return
+            if carry:
+                number -= len(carry)
+                lines = carry + lines
+                carry = []
+            if not lines[-1].endswith("\n"):
+                lines.pop()  # only the file's last line: half-written
+            if not any('"' in line for line in lines):
+                yield list(range(number + 1, number + 1 + len(lines))), lines
+                number += len(lines)
+                continue
+            records: list[str] = []
+            numbers: list[int] = []
+            pending: list[str] = []
+            quotes = 0
+            start = 0
+            for line in lines:
+                number += 1
+                if not pending:
+                    start = number
+                pending.append(line)
+                quotes += line.count('"')
+                if quotes % 2 == 0:
+                    records.append("".join(pending))
+                    numbers.append(start)
+                    pending, quotes = [], 0
+            carry = pending
+            yield numbers, records
 
 
 def _bad_cell(path: Path, run_id: str, column: str, cell: str, expected: str) -> ValueError:
@@ -93,8 +119,10 @@ def _typed_column(
         expected = {"bool": "True or False", "int": "an integer", "float": "a number"}
         raise fail(empty, expected[col.kind])
     if col.kind == "bool":
-        low = text.str.strip().str.lower()
-        true, false = low.isin(_TRUE), low.isin(_FALSE)
+        true, false = text == "True", text == "False"  # as the batch layer writes them
+        if not (true | false | empty).all():
+            low = text.str.strip().str.lower()
+            true, false = low.isin(_TRUE), low.isin(_FALSE)
         bad = ~(true | false | empty)
         if bad.any():
             raise fail(bad, "True or False")
@@ -147,11 +175,13 @@ def iter_runs(results_dir: Path, chunk_rows: int = READ_CHUNK_ROWS) -> Iterator[
     if not path.is_file():
         raise ValueError(f"{path}: required file is missing")
     types_ = column_types()
-    records = _records(path)
-    first = next(records, None)
+    blocks = _record_blocks(path)
+    first: tuple[list[int], list[str]] | None = next(blocks, None)
+    while first is not None and not first[1]:
+        first = next(blocks, None)
     if first is None:
         return
-    header_text = first[1]
+    header_text = first[1][0]
     header = next(csv.reader(io.StringIO(header_text)))
     checked = bool(header) and header[-1] == RECORD_CHECK
     names = header[:-1] if checked else header
@@ -162,26 +192,26 @@ def iter_runs(results_dir: Path, chunk_rows: int = READ_CHUNK_ROWS) -> Iterator[
     if required:
         raise ValueError(f"{path}: missing column(s) without a default: {', '.join(required)}")
     seen: set[str] = set()
-    batch: list[str] = []
-    numbers: list[int] = []
 
     fast_types = {
-        n: ("float64" if types_[n].kind == "float" else "int64")
+        n: {"float": "float64", "int": "int64", "bool": "bool"}[types_[n].kind]
         for n in names
-        if types_[n].kind == "float" or (types_[n].kind == "int" and not types_[n].nullable)
+        if types_[n].kind == "float"
+        or (types_[n].kind in ("int", "bool") and not types_[n].nullable)
     }
     strict_floats = [n for n in names if types_[n].kind == "float" and not types_[n].nullable]
 
-    def parse_fast() -> pd.DataFrame | None:
+    def parse_fast(batch: list[str]) -> pd.DataFrame | None:
         """The chunk with its numbers parsed by pandas' C parser (its default precision
         gives Python's float of a cell the batch layer wrote; the reader's test compares
-        every value); ``None`` when anything looks amiss (a cell
-        the C parser refuses, an empty cell where none may be, a short line), so that
-        :func:`parse` finds and names it."""
+        every value; its booleans are True/TRUE/true and False/FALSE/false, as the batch
+        layer's); ``None`` when anything looks amiss (a cell the C parser refuses, an
+        empty cell where none may be, a short line), so that :func:`parse` finds and
+        names it."""
         try:
             frame = pd.read_csv(
                 io.StringIO(header_text + "".join(batch)),
-                dtype={n: fast_types.get(n, str) for n in header},
+                dtype={n: fast_types.get(n, object) for n in header},
                 keep_default_na=False,
                 na_values={n: [""] for n in fast_types if fast_types[n] == "float64"},
             )
@@ -194,10 +224,10 @@ def iter_runs(results_dir: Path, chunk_rows: int = READ_CHUNK_ROWS) -> Iterator[
             return None
         return frame
 
-    def parse() -> pd.DataFrame:
-        fast = parse_fast()
+    def parse(batch: list[str], numbers: list[int]) -> pd.DataFrame:
+        fast = parse_fast(batch)
         if fast is not None:
-            return typed(fast)
+            return typed(fast, numbers)
         frame = pd.read_csv(
             io.StringIO(header_text + "".join(batch)),
             dtype=str,
@@ -208,22 +238,24 @@ def iter_runs(results_dir: Path, chunk_rows: int = READ_CHUNK_ROWS) -> Iterator[
             sizes = [len(next(csv.reader(io.StringIO(r)))) for r in batch]
             line = next((n for n, s in zip(numbers, sizes, strict=True) if s != len(header)), 0)
             raise ValueError(f"{path}: line {line} has another number of fields than the header")
-        return typed(frame)
+        return typed(frame, numbers)
 
-    def typed(frame: pd.DataFrame) -> pd.DataFrame:
+    def typed(frame: pd.DataFrame, numbers: list[int]) -> pd.DataFrame:
         if checked:
             frame = frame.drop(columns=[RECORD_CHECK])
         ids = frame["run_id"].astype(object)
         if (ids == "").any():
             line = numbers[int(np.flatnonzero((ids == "").to_numpy())[0])]
             raise ValueError(f"{path}: line {line}: column run_id is empty")
-        keep = ~ids.duplicated() & ~ids.isin(seen)
+        # membership one id at a time: isin would rebuild a table of every id seen
+        earlier = np.fromiter((i in seen for i in ids.tolist()), dtype=bool, count=len(ids))
+        keep = ~ids.duplicated() & ~earlier
         frame = frame[keep.to_numpy()].reset_index(drop=True)
         ids = ids[keep.to_numpy()].reset_index(drop=True)
         seen.update(ids.tolist())
         out: dict[str, pd.Series] = {}
         for name, col in types_.items():
-            if name in frame and frame[name].dtype in ("float64", "int64"):
+            if name in frame and frame[name].dtype in ("float64", "int64", "bool"):
                 out[name] = frame[name].astype(frame[name].dtype)
                 continue
             cells = (
@@ -234,21 +266,25 @@ def iter_runs(results_dir: Path, chunk_rows: int = READ_CHUNK_ROWS) -> Iterator[
             out[name] = _typed_column(path, name, col, cells, ids)
         return pd.DataFrame(out)
 
-    for number, record in records:
+    batch: list[str] = []
+    numbers: list[int] = []
+    rest = [(first[0][1:], first[1][1:])]
+    for block_numbers, records in itertools.chain(rest, blocks):
         if checked:
-            body, _, check = record.rstrip("\r\n").rpartition(",")
-            if f"{zlib.crc32(body.encode('utf-8')):08x}" != check:
-                raise ValueError(
-                    f"{path}: line {number}: its {RECORD_CHECK} does not match (a torn or "
-                    "edited record); resuming the batch drops it and runs it again"
-                )
-        batch.append(record)
-        numbers.append(number)
-        if len(batch) >= chunk_rows:
-            yield parse()
-            batch, numbers = [], []
+            for number, record in zip(block_numbers, records, strict=True):
+                body, _, check = record.rstrip("\r\n").rpartition(",")
+                if f"{zlib.crc32(body.encode('utf-8')):08x}" != check:
+                    raise ValueError(
+                        f"{path}: line {number}: its {RECORD_CHECK} does not match (a torn or "
+                        "edited record); resuming the batch drops it and runs it again"
+                    )
+        batch.extend(records)
+        numbers.extend(block_numbers)
+        while len(batch) >= chunk_rows:
+            yield parse(batch[:chunk_rows], numbers[:chunk_rows])
+            batch, numbers = batch[chunk_rows:], numbers[chunk_rows:]
     if batch:
-        yield parse()
+        yield parse(batch, numbers)
 
 
 # --------------------------------------------------------------------------- severity

@@ -259,3 +259,22 @@ def test_the_browser_opens_the_large_page_and_draws_it(
     assert (
         driver.execute_script("return document.getElementById(arguments[0])", f"map-{fsm}") is None
     )
+
+
+def test_records_across_lines_and_blocks_read_as_the_batch_layer_reads_them(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A quoted cell holding newlines and quotes, block boundaries anywhere, a half-written
+    last line: the rows are the batch layer's."""
+    rows = synthetic.template_runs().iloc[:40].copy()
+    rows.loc[rows.index[[3, 17, 18]], "error"] = ['one\ntwo "quoted"\nthree', "a\nb", 'c, "d"']
+    folder = tmp_path / "r"
+    folder.mkdir()
+    text = rows.to_csv(index=False, lineterminator="\n")
+    (folder / "runs.csv").write_text(text + text.splitlines()[1][:30], encoding="utf-8")
+    want = sink.read_runs(folder)
+    assert len(want) == 40 and want["error"].iloc[3] == 'one\ntwo "quoted"\nthree'
+    for block_bytes, rows_per_chunk in ((300, 7), (5_000, 40), (10**6, 3)):
+        monkeypatch.setattr(aggregate, "READ_BLOCK_BYTES", block_bytes)
+        got = pd.concat(aggregate.iter_runs(folder, rows_per_chunk), ignore_index=True)
+        pd.testing.assert_frame_equal(got, want)
