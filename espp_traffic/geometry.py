@@ -2,12 +2,30 @@
 
 The collision verdict of every run uses these functions, between the ego and
 every vehicle in sensor range at every control step.
+
+:func:`distance` runs its 32 point-to-edge tests in a compiled kernel
+(:func:`distance_candidates`, :func:`espp_traffic.kernels.kernel`) and takes the
+final ``math.hypot`` in Python over the few pairs that can be the smallest, so
+its result is bit for bit that of the plain implementation, :func:`distance_reference`
+(``tests/test_geometry.py`` compares the two on randomised boxes, exactly).
+``ESPP_TRAFFIC_KERNELS=reference`` makes :func:`distance` the plain one.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+import numpy as np
+
+from espp_traffic.kernels import compiled_kernels, kernel
+
+#: read once at import: ``ESPP_TRAFFIC_KERNELS=reference`` makes :func:`distance` the plain one
+_COMPILED = compiled_kernels()
+
+#: a pair whose squared distance is within this relative band of the smallest one is
+#: measured with ``math.hypot`` (both roundings are below 1e-15 relative: ample room)
+CANDIDATE_BAND = 1e-9
 
 
 @dataclass(frozen=True, slots=True)
@@ -66,8 +84,8 @@ def _point_segment(px: float, py: float, ax: float, ay: float, bx: float, by: fl
     return math.hypot(px - ax - t * ux, py - ay - t * uy)
 
 
-def distance(a: Box, b: Box) -> float:
-    """Smallest distance between the two rectangles (0 when they overlap)."""
+def distance_reference(a: Box, b: Box) -> float:
+    """Smallest distance between the two rectangles (0 when they overlap): plain Python."""
     if overlap(a, b):
         return 0.0
     ca, cb = a.corners(), b.corners()
@@ -79,6 +97,151 @@ def distance(a: Box, b: Box) -> float:
                 bx, by = other[(i + 1) % 4]
                 best = min(best, _point_segment(px, py, ax, ay, bx, by))
     return best
+
+
+@kernel
+def distance_candidates(
+    ax: float,
+    ay: float,
+    ah: float,
+    al: float,
+    aw: float,
+    bx: float,
+    by: float,
+    bh: float,
+    bl: float,
+    bw: float,
+    axis_test: bool,
+    out: np.ndarray,
+) -> int:
+    """The separating-axis test and the 32 point-to-edge offsets of two boxes, compiled.
+
+    The boxes are ``(x, y, heading, length, width)`` of ``a`` and ``b``. With
+    ``axis_test`` (the caller's circumradius screen of :func:`overlap` did not rule
+    an overlap out), -1 when the axis test of :func:`overlap` finds them overlapping.
+    Otherwise the number ``n`` of point-to-edge offsets ``(e_x, e_y)`` written to
+    ``out[:n]`` whose squared length is within :data:`CANDIDATE_BAND` of the
+    smallest. Corners, projections and offsets are computed with the operations of
+    :meth:`Box.corners`, :func:`overlap` and :func:`_point_segment` in their order,
+    so ``min(math.hypot(*e))`` over the ``n`` offsets is :func:`distance_reference`'s
+    value exactly.
+    """
+    ca = np.empty((4, 2))
+    cb = np.empty((4, 2))
+    for box in range(2):
+        if box == 0:
+            x, y, h, hl, hw = ax, ay, ah, 0.5 * al, 0.5 * aw
+        else:
+            x, y, h, hl, hw = bx, by, bh, 0.5 * bl, 0.5 * bw
+        c = math.cos(h)
+        s = math.sin(h)
+        for j in range(4):
+            pa = hl if j == 0 or j == 3 else -hl
+            pb = hw if j < 2 else -hw
+            px = x + c * pa - s * pb
+            py = y + s * pa + c * pb
+            if box == 0:
+                ca[j, 0] = px
+                ca[j, 1] = py
+            else:
+                cb[j, 0] = px
+                cb[j, 1] = py
+    if axis_test:
+        apart = False
+        for box in range(2):
+            h = ah if box == 0 else bh
+            c = math.cos(h)
+            s = math.sin(h)
+            for axis in range(2):
+                if axis == 0:
+                    ux, uy = c, s
+                else:
+                    ux, uy = -s, c
+                amax = bmax = -math.inf
+                amin = bmin = math.inf
+                for j in range(4):
+                    qa = ca[j, 0] * ux + ca[j, 1] * uy
+                    qb = cb[j, 0] * ux + cb[j, 1] * uy
+                    amax = max(amax, qa)
+                    amin = min(amin, qa)
+                    bmax = max(bmax, qb)
+                    bmin = min(bmin, qb)
+                if amax < bmin or bmax < amin:
+                    apart = True
+                    break
+            if apart:
+                break
+        if not apart:
+            return -1
+    e = np.empty((32, 3))
+    best = math.inf
+    m = 0
+    for side in range(2):
+        for p in range(4):
+            if side == 0:
+                px, py = ca[p, 0], ca[p, 1]
+            else:
+                px, py = cb[p, 0], cb[p, 1]
+            for i in range(4):
+                j = (i + 1) % 4
+                if side == 0:
+                    sx, sy, tx, ty = cb[i, 0], cb[i, 1], cb[j, 0], cb[j, 1]
+                else:
+                    sx, sy, tx, ty = ca[i, 0], ca[i, 1], ca[j, 0], ca[j, 1]
+                ux = tx - sx
+                uy = ty - sy
+                den = ux * ux + uy * uy
+                if den == 0.0:
+                    t = 0.0
+                else:
+                    t = ((px - sx) * ux + (py - sy) * uy) / den
+                    if not t < 1.0:  # min(1.0, t)
+                        t = 1.0
+                    if not t > 0.0:  # max(0.0, min(...))
+                        t = 0.0
+                ex = px - sx - t * ux
+                ey = py - sy - t * uy
+                d2 = ex * ex + ey * ey
+                e[m, 0] = ex
+                e[m, 1] = ey
+                e[m, 2] = d2
+                if d2 < best:
+                    best = d2
+                m += 1
+    limit = best + best * CANDIDATE_BAND + 1e-300
+    n = 0
+    for q in range(32):
+        if e[q, 2] <= limit:
+            out[n, 0] = e[q, 0]
+            out[n, 1] = e[q, 1]
+            n += 1
+    return n
+
+
+_OFFSETS = np.empty((32, 2))
+
+
+def distance(a: Box, b: Box) -> float:
+    """Smallest distance between the two rectangles (0 when they overlap).
+
+    :func:`distance_reference`'s value bit for bit, through :func:`distance_candidates`
+    (the plain function itself with ``ESPP_TRAFFIC_KERNELS=reference``).
+    """
+    if not _COMPILED:
+        return distance_reference(a, b)
+    dx, dy = b.x_m - a.x_m, b.y_m - a.y_m
+    out = _OFFSETS
+    n = distance_candidates(
+        a.x_m, a.y_m, a.heading_rad, a.length_m, a.width_m,
+        b.x_m, b.y_m, b.heading_rad, b.length_m, b.width_m,
+        # overlap's circumradius screen, as there: past it no axis test is needed
+        not dx * dx + dy * dy > (a.circumradius_m + b.circumradius_m) ** 2,
+        out,
+    )  # fmt: skip
+    if n < 0:
+        return 0.0
+    hypot = math.hypot
+    return min([hypot(out[q, 0], out[q, 1]) for q in range(n)])
 
 
 def centre_offset_m(lf_m: float, lr_m: float) -> float:

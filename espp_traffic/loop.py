@@ -33,7 +33,9 @@ Everything the row reports is measured by an observer (:class:`Observer`:
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
+import operator
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -486,6 +488,9 @@ class Dynamics:
 
     def __init__(self, plant: Plant) -> None:
         self.plant = plant
+        # a plant with a ``tyre_saturated`` property of its own (VehicleModel) gives the
+        # flag without building its whole diagnostics; any other plant its diagnostics'
+        self._flag_only = isinstance(getattr(type(plant), "tyre_saturated", None), property)
         self._steer = self._rate = self._heading = self._ay = self._beta = 0.0
         self._a2 = 0.0  # the largest a_x^2 + a_y^2
         self._sat_steps = 0
@@ -503,7 +508,9 @@ class Dynamics:
         self._ay = max(self._ay, abs(ego.ay_mps2))
         self._a2 = max(self._a2, ego.ax_mps2 * ego.ax_mps2 + ego.ay_mps2 * ego.ay_mps2)
         self._beta = max(self._beta, abs(ego.sideslip_rad))
-        if self.plant.diagnostics.tyre_saturated:  # the plant is at ego_after now
+        plant = self.plant
+        # the plant is at ego_after now
+        if plant.tyre_saturated if self._flag_only else plant.diagnostics.tyre_saturated:  # type: ignore[attr-defined]
             self._sat_steps += 1
 
     def fields(self) -> dict[str, Any]:
@@ -697,6 +704,31 @@ def _step_facts(
     return ego_box, boxes, contact
 
 
+_CUTIN_VALUES = operator.attrgetter(*(f.name for f in dataclasses.fields(CutinInfo)))
+
+
+class _CutinSnapshots:
+    """``copy.copy(world.cutin())`` of every step, without a copy per step.
+
+    The world fills its one :class:`CutinInfo` in place as the cut-in happens; each
+    step keeps a copy of it as it was then. While its values stay the same the copy
+    of the step before is handed out again (a step's ``cutin`` is read, never written).
+    """
+
+    def __init__(self) -> None:
+        self._values: tuple[Any, ...] | None = None
+        self._copy: CutinInfo | None = None
+
+    def __call__(self, info: CutinInfo) -> CutinInfo:
+        if type(info) is not CutinInfo:  # a world's own kind: copied as before
+            return copy.copy(info)
+        values = _CUTIN_VALUES(info)
+        if self._copy is None or values != self._values:
+            self._values = values
+            self._copy = CutinInfo(*values)
+        return self._copy
+
+
 def run_closed_loop(
     world: World,
     planner: Planner,
@@ -721,18 +753,19 @@ def run_closed_loop(
     if recorder is not None:
         watching.append(recorder)
 
+    snapshot = _CutinSnapshots()
     ego = plant.ego_state()
     k = 0
     while True:
         t = k * ts
         obstacles = tuple(world.obstacles(t))
-        info = copy.copy(world.cutin())
+        info = snapshot(world.cutin())
         ego_box, boxes, contact = _step_facts(ego, obstacles, ego_params)
         end = ending.check(t, ego, contact, info)
         action: Action | None = None
         if end is None:
             c0 = time.perf_counter()
-            cmd = planner.step(t, ego, list(obstacles))
+            cmd = planner.step(t, ego, obstacles)
             compute_ms = (time.perf_counter() - c0) * 1e3
             plant.advance(cmd, ts)
             ego_after = plant.ego_state()

@@ -38,7 +38,14 @@ from espp_traffic.vehicle.longitudinal import (
 )
 from espp_traffic.vehicle.tyre import _S_LINEAR
 
-__all__ = ["MODE_ACCEL", "MODE_FULL_BRAKE", "MODE_HOLD", "advance_substeps", "kernel_constants"]
+__all__ = [
+    "MODE_ACCEL",
+    "MODE_FULL_BRAKE",
+    "MODE_HOLD",
+    "advance_substeps",
+    "kernel_constants",
+    "tyre_saturated",
+]
 
 MODE_FULL_BRAKE = 0
 MODE_HOLD = 1
@@ -192,6 +199,39 @@ def _abs_torque(
     if t_abs >= demand:
         return demand, False
     return (t_abs if t_abs > 0.0 else 0.0), True
+
+
+@kernel
+def tyre_saturated(s: np.ndarray, k: np.ndarray, limit: float) -> bool:
+    """Whether either axle is saturated at the state ``s`` (ordered by ``State``).
+
+    :attr:`espp_traffic.vehicle.model.PlantDiagnostics.tyre_saturated` without the
+    rest of the diagnostics: the force ratio ``|F| / D`` of an axle above ``limit``
+    or its normalised combined slip above 1, from the slips of
+    :func:`~espp_traffic.vehicle.dynamics.tyre_forces` (D1-D4), computed with its
+    operations in its order.
+    """
+    lf, lr, rw = k[1], k[2], k[3]
+    bxf, cxf, exf, kpf, byf, cyf, eyf, apf = k[36], k[37], k[38], k[39], k[40], k[41], k[42], k[43]
+    bxr, cxr, exr, kpr, byr, cyr, eyr, apr = k[44], k[45], k[46], k[47], k[48], k[49], k[50], k[51]
+    vx, vy, r, wf, wr, d = s[3], s[4], s[5], s[6], s[7], s[8]
+    cd = math.cos(d)
+    sd = math.sin(d)
+    vy_f = vy + lf * r
+    vxf = vx * cd + vy_f * sd
+    vyf = -vx * sd + vy_f * cd
+    vyr = vy - lr * r
+    den_f = _slip_speed(vxf)
+    den_r = _slip_speed(vx)
+    kf = (rw * wf - vxf) / den_f
+    kr = (rw * wr - vx) / den_r
+    af = -math.atan(vyf / den_f)
+    ar = -math.atan(vyr / den_r)
+    pxf, pyf, _, sf = _combined(kf, af, bxf, cxf, exf, kpf, byf, cyf, eyf, apf)
+    pxr, pyr, _, sr = _combined(kr, ar, bxr, cxr, exr, kpr, byr, cyr, eyr, apr)
+    nf = math.sqrt(pxf * pxf + pyf * pyf)
+    nr = math.sqrt(pxr * pxr + pyr * pyr)
+    return nf > limit or nr > limit or sf > 1.0 or sr > 1.0
 
 
 @kernel

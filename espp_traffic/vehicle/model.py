@@ -39,6 +39,7 @@ from espp_traffic.vehicle.kernel import (
     MODE_HOLD,
     advance_substeps,
     kernel_constants,
+    tyre_saturated,
 )
 from espp_traffic.vehicle.longitudinal import (
     BrakeRamp,
@@ -234,6 +235,18 @@ class VehicleModel:
             tyre_saturated=bool(nf > limit or nr > limit or sf > 1.0 or sr > 1.0),
             abs_active=self._abs_active,
         )
+
+    @property
+    def tyre_saturated(self) -> bool:
+        """``diagnostics.tyre_saturated`` alone (what the closed loop reads every step).
+
+        The compiled :func:`~espp_traffic.vehicle.kernel.tyre_saturated` with kernels
+        on (the same flag: the same slips in the same operations), else the
+        diagnostics' own.
+        """
+        if self.use_kernel:
+            return bool(tyre_saturated(np.array(self._s), self._k, SATURATION_FORCE_RATIO))
+        return self.diagnostics.tyre_saturated
 
     @property
     def brake_capacity_nm(self) -> tuple[float, float]:

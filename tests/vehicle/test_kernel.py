@@ -61,3 +61,36 @@ def test_kernel_is_compiled_unless_switched_off():
 
     assert hasattr(advance_substeps, "py_func")
     assert VehicleModel(vehicle_params("sedan"), 1.0).use_kernel == compiled_kernels()
+
+
+@pytest.mark.parametrize("vehicle", VEHICLES)
+def test_saturation_flag_matches_the_diagnostics_on_random_states(vehicle):
+    """``VehicleModel.tyre_saturated`` (the compiled flag) is the diagnostics' flag."""
+    from espp_traffic.vehicle.kernel import tyre_saturated
+
+    rng = np.random.default_rng(len(vehicle))
+    model = VehicleModel(vehicle_params(vehicle), float(rng.uniform(0.2, 1.2)))
+    model.use_kernel = True
+    rw = model.params.wheel_radius_m
+    seen = {True: 0, False: 0}
+    for i in range(600):
+        vx = float(rng.uniform(-1.0, 45.0))
+        mild = i % 2 == 0  # half near straight rolling, half anywhere
+        slip = float(rng.normal(0.0, 0.01) if mild else rng.uniform(-1.0, 0.3))
+        state = [
+            0.0,
+            0.0,
+            0.0,
+            vx,
+            float(rng.normal(0.0, 0.05 if mild else 3.0)),
+            float(rng.normal(0.0, 0.02 if mild else 0.3)),
+            max(0.0, vx * (1.0 + slip) / rw),
+            max(0.0, vx * (1.0 + float(rng.normal(0.0, 0.01 if mild else 0.1))) / rw),
+            float(rng.uniform(-0.02, 0.02) if mild else rng.uniform(-0.5, 0.5)),
+        ]
+        model._s = state
+        expected = model.diagnostics.tyre_saturated
+        assert model.tyre_saturated == expected
+        assert tyre_saturated.py_func(np.array(state), model._k, 0.95) == expected
+        seen[expected] += 1
+    assert seen[True] > 50 and seen[False] > 50  # both sides of the flag were exercised
