@@ -12,8 +12,8 @@ Local (the default)
     package, or the user-wide one when that is read-only), or, when the package
     folder is read-only and ``NUMBA_CACHE_DIR`` is not set, a per-user folder
     the workers are given in ``NUMBA_CACHE_DIR`` (:func:`kernel_cache_env`). On
-    Dask, set ``NUMBA_CACHE_DIR`` for the workers yourself if the package
-    folder is read-only there.
+    Dask, every worker applies the same rule to itself (a worker plugin the batch
+    registers, :mod:`espp_traffic.batch.dask_worker`).
     A small supervisor hands each idle worker the next run over a pipe and
     waits on every pipe and process sentinel at once, so a worker that dies
     (segfault, ``os._exit``, OOM kill) is noticed at once: its run is recorded
@@ -272,7 +272,8 @@ def kernel_cache_env(environ: dict[str, str] | None = None) -> dict[str, str]:
     workers are given ``$XDG_CACHE_HOME/espp-traffic-numba`` (default
     ``~/.cache/...``), or ``<temp dir>/espp-traffic-numba-<uid>`` when that cannot be
     made: one folder that all of them share, so a kernel compiled by one is loaded
-    by the others and by the next batch.
+    by the others and by the next batch. A Dask worker applies the same rule to
+    itself (:func:`apply_kernel_cache_env`, :mod:`espp_traffic.batch.dask_worker`).
     """
     env = os.environ if environ is None else environ
     if env.get("NUMBA_CACHE_DIR"):
@@ -295,6 +296,23 @@ def kernel_cache_env(environ: dict[str, str] | None = None) -> dict[str, str]:
         if os.access(folder, os.W_OK):
             return {"NUMBA_CACHE_DIR": str(folder)}
     return {}
+
+
+def apply_kernel_cache_env() -> dict[str, str]:
+    """:func:`kernel_cache_env` set in this process's own environment; what was set.
+
+    For a process whose environment the batch did not make (a Dask worker); numba's
+    configuration is re-read when numba is already imported, so kernels decorated
+    from now on cache in that folder.
+    """
+    env = kernel_cache_env()
+    if env:
+        os.environ.update(env)
+        if "numba" in sys.modules:
+            from numba.core import config
+
+            config.reload_config()
+    return env
 
 
 def code_registered() -> list[tuple[str, str, str, bytes]]:
@@ -628,7 +646,12 @@ def _run_dask(
 
     pending = _Pending(todo)  # built as submitted: O(window) runs are held
     stopped = False
+    from espp_traffic.batch.dask_worker import KernelCachePlugin
+
     with Client(address, set_as_default=False) as client:
+        client.register_plugin(
+            KernelCachePlugin(apply_kernel_cache_env)
+        )  # the workers' one kernel cache
         window = 2 * max(1, sum(client.nthreads().values()))
         owners: dict[str, tuple[int, RunSpec]] = {}
 

@@ -116,3 +116,96 @@ def test_a_second_process_loads_the_kernel_from_that_folder(tmp_path: Path) -> N
     assert (first["hits"], first["misses"]) == (0, 1)
     assert (second["hits"], second["misses"]) == (1, 0)
     assert any((tmp_path / "cache").rglob("*.nbi"))
+
+
+_KERNEL_SOURCE = """
+from espp_traffic.kernels import kernel
+
+@kernel
+def poly(x):
+    return 3.0 * x * x - 2.0 * x + 1.0
+"""
+
+
+def _prepare_worker(src: str) -> None:
+    """In a Dask worker: ``src`` importable; the package folder reads as not writable
+    (as for a system-wide install)."""
+    sys.path.insert(0, src)
+    package = Path(ex.__file__).resolve().parents[1]
+    real_access = os.access
+
+    def access(path: Any, mode: int) -> bool:
+        if Path(path).resolve().is_relative_to(package):
+            return False
+        return real_access(path, mode)
+
+    ex.os.access = access  # type: ignore[assignment]
+
+
+def kernel_probe_run(spec: RunSpec, *, trace: bool = False) -> Any:
+    """A row; on the side, whether this worker loaded ``kmod.poly`` or compiled it."""
+    import kmod  # the test's kernel module (_prepare_worker)
+
+    value = kmod.poly(2.0)
+    stats = kmod.poly.stats
+    out = Path(os.environ["ESPP_TEST_ENV_OUT"]) / f"{os.getpid()}.json"
+    report = {
+        "value": value,
+        "hits": sum(stats.cache_hits.values()),
+        "misses": sum(stats.cache_misses.values()),
+        "NUMBA_CACHE_DIR": os.environ.get("NUMBA_CACHE_DIR"),
+    }
+    out.write_text(json.dumps(report))
+    return RunResult(**scenario_columns(spec), end_reason="standstill")
+
+
+@pytest.mark.dask
+def test_a_dask_worker_loads_the_kernel_the_first_process_compiled(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The batch gives Dask workers the shared cache folder: a kernel compiled by one
+    process is loaded, not compiled, by a worker on a read-only install."""
+    pytest.importorskip("numba")
+    distributed = pytest.importorskip("distributed")
+    src = tmp_path / "src"
+    src.mkdir()
+    (src / "kmod.py").write_text(_KERNEL_SOURCE)
+    xdg = tmp_path / "xdg"
+    folder = xdg / ex.KERNEL_CACHE_NAME
+    seen = tmp_path / "seen"
+    seen.mkdir()
+    # the first process compiles into the folder the rule names
+    first_env = {k: v for k, v in os.environ.items() if k != "ESPP_TRAFFIC_KERNELS"}
+    first_env |= {"PYTHONPATH": str(src), "NUMBA_CACHE_DIR": str(folder)}
+    probe = (
+        "import kmod; print(sum(kmod.poly.stats.cache_misses.values()) if kmod.poly(2.0) else 0)"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", probe], env=first_env, capture_output=True, text=True, check=True
+    )
+    assert done.stdout.strip().splitlines()[-1] == "1"  # compiled there
+    # a Dask worker started without NUMBA_CACHE_DIR, its package folder read-only
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.delenv("ESPP_TRAFFIC_KERNELS", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(xdg))
+    monkeypatch.setenv("ESPP_TEST_ENV_OUT", str(seen))
+    with (
+        distributed.LocalCluster(
+            n_workers=1,
+            processes=True,
+            threads_per_worker=1,
+            dashboard_address=None,
+            silence_logs=40,
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        client.run(_prepare_worker, str(src))
+        spec = BatchSpec(name="dask-cache", planners=["cpf_cs"], traces="none")
+        outcome = run_batch(
+            spec, tmp_path / "out", scheduler=cluster.scheduler_address, run_fn=kernel_probe_run
+        )
+    assert outcome.done == 1 and outcome.failed == 0
+    (report,) = [json.loads(p.read_text()) for p in seen.glob("*.json")]
+    assert report["NUMBA_CACHE_DIR"] == str(folder)
+    assert report["value"] == 9.0
+    assert (report["hits"], report["misses"]) == (1, 0)  # loaded, not compiled again
