@@ -3,24 +3,27 @@
 The collision verdict of every run uses these functions, between the ego and
 every vehicle in sensor range at every control step.
 
-:func:`distance` runs its 32 point-to-edge tests in a compiled kernel
-(:func:`distance_candidates`, :func:`espp_traffic.kernels.kernel`) and takes the
-final ``math.hypot`` in Python over the few pairs that can be the smallest, so
-its result is bit for bit that of the plain implementation, :func:`distance_reference`
-(``tests/test_geometry.py`` compares the two on randomised boxes, exactly).
-``ESPP_TRAFFIC_KERNELS=reference`` makes :func:`distance` the plain one.
+:func:`overlap` runs its separating axis test in a compiled kernel
+(:func:`sat_overlap`, :func:`espp_traffic.kernels.kernel`); :func:`distance` its
+32 point-to-edge tests (:func:`distance_candidates`) and takes the final
+``math.hypot`` in Python over the few pairs that can be the smallest. Both give the
+plain implementations' answers bit for bit (:func:`overlap_reference`,
+:func:`distance_reference`; ``tests/test_geometry.py`` compares them on randomised
+boxes, exactly): the kernels repeat their operations in their order (no fastmath),
+and the one operation whose compiled rounding may differ, ``hypot``, stays in Python.
+``ESPP_TRAFFIC_KERNELS=reference`` makes both the plain ones.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from espp_traffic.kernels import compiled_kernels, kernel
 
-#: read once at import: ``ESPP_TRAFFIC_KERNELS=reference`` makes :func:`distance` the plain one
+#: read once at import: ``ESPP_TRAFFIC_KERNELS=reference`` makes overlap and distance plain
 _COMPILED = compiled_kernels()
 
 #: a pair whose squared distance is within this relative band of the smallest one is
@@ -28,9 +31,12 @@ _COMPILED = compiled_kernels()
 CANDIDATE_BAND = 1e-9
 
 
-@dataclass(frozen=True, slots=True)
-class Box:
-    """A rectangle: centre, heading (rad, CCW from +x), length along the heading, width."""
+class Box(NamedTuple):
+    """A rectangle: centre, heading (rad, CCW from +x), length along the heading, width.
+
+    Immutable; a named tuple rather than a frozen dataclass because the closed loop
+    builds one per vehicle in range and control step (a quarter of the cost).
+    """
 
     x_m: float
     y_m: float
@@ -64,10 +70,32 @@ def _axes(box: Box) -> tuple[tuple[float, float], tuple[float, float]]:
 
 
 def overlap(a: Box, b: Box) -> bool:
-    """True when the two rectangles share area or touch (separating axis theorem)."""
+    """True when the two rectangles share area or touch (separating axis theorem).
+
+    The axis test runs in the compiled :func:`sat_overlap` (the same comparisons of the
+    same values: the same answer as :func:`overlap_reference`).
+    """
     dx, dy = b.x_m - a.x_m, b.y_m - a.y_m
     if dx * dx + dy * dy > (a.circumradius_m + b.circumradius_m) ** 2:
         return False
+    if not _COMPILED:
+        return _sat_reference(a, b)
+    return sat_overlap(
+        a.x_m, a.y_m, a.heading_rad, a.length_m, a.width_m,
+        b.x_m, b.y_m, b.heading_rad, b.length_m, b.width_m,
+    )  # fmt: skip
+
+
+def overlap_reference(a: Box, b: Box) -> bool:
+    """:func:`overlap` in plain Python."""
+    dx, dy = b.x_m - a.x_m, b.y_m - a.y_m
+    if dx * dx + dy * dy > (a.circumradius_m + b.circumradius_m) ** 2:
+        return False
+    return _sat_reference(a, b)
+
+
+def _sat_reference(a: Box, b: Box) -> bool:
+    """The separating axis test of two boxes (plain Python)."""
     ca, cb = a.corners(), b.corners()
     for ax, ay in (*_axes(a), *_axes(b)):
         pa = [px * ax + py * ay for px, py in ca]
@@ -86,7 +114,7 @@ def _point_segment(px: float, py: float, ax: float, ay: float, bx: float, by: fl
 
 def distance_reference(a: Box, b: Box) -> float:
     """Smallest distance between the two rectangles (0 when they overlap): plain Python."""
-    if overlap(a, b):
+    if overlap_reference(a, b):
         return 0.0
     ca, cb = a.corners(), b.corners()
     best = math.inf
@@ -97,6 +125,67 @@ def distance_reference(a: Box, b: Box) -> float:
                 bx, by = other[(i + 1) % 4]
                 best = min(best, _point_segment(px, py, ax, ay, bx, by))
     return best
+
+
+@kernel
+def _corners(x: float, y: float, h: float, length: float, width: float, out: np.ndarray) -> None:
+    """:meth:`Box.corners` into ``out`` (4 x 2), the same operations in the same order."""
+    c = math.cos(h)
+    s = math.sin(h)
+    hl = 0.5 * length
+    hw = 0.5 * width
+    for j in range(4):
+        pa = hl if j == 0 or j == 3 else -hl
+        pb = hw if j < 2 else -hw
+        out[j, 0] = x + c * pa - s * pb
+        out[j, 1] = y + s * pa + c * pb
+
+
+@kernel
+def _separated(ca: np.ndarray, cb: np.ndarray, ah: float, bh: float) -> bool:
+    """Whether an axis of either box separates the corners ``ca`` and ``cb``."""
+    for box in range(2):
+        h = ah if box == 0 else bh
+        c = math.cos(h)
+        s = math.sin(h)
+        for axis in range(2):
+            if axis == 0:
+                ux, uy = c, s
+            else:
+                ux, uy = -s, c
+            amax = bmax = -math.inf
+            amin = bmin = math.inf
+            for j in range(4):
+                qa = ca[j, 0] * ux + ca[j, 1] * uy
+                qb = cb[j, 0] * ux + cb[j, 1] * uy
+                amax = max(amax, qa)
+                amin = min(amin, qa)
+                bmax = max(bmax, qb)
+                bmin = min(bmin, qb)
+            if amax < bmin or bmax < amin:
+                return True
+    return False
+
+
+@kernel
+def sat_overlap(
+    ax: float,
+    ay: float,
+    ah: float,
+    al: float,
+    aw: float,
+    bx: float,
+    by: float,
+    bh: float,
+    bl: float,
+    bw: float,
+) -> bool:
+    """The separating axis test of :func:`overlap` (after its screen), compiled."""
+    ca = np.empty((4, 2))
+    cb = np.empty((4, 2))
+    _corners(ax, ay, ah, al, aw, ca)
+    _corners(bx, by, bh, bl, bw, cb)
+    return not _separated(ca, cb, ah, bh)
 
 
 @kernel
@@ -128,51 +217,10 @@ def distance_candidates(
     """
     ca = np.empty((4, 2))
     cb = np.empty((4, 2))
-    for box in range(2):
-        if box == 0:
-            x, y, h, hl, hw = ax, ay, ah, 0.5 * al, 0.5 * aw
-        else:
-            x, y, h, hl, hw = bx, by, bh, 0.5 * bl, 0.5 * bw
-        c = math.cos(h)
-        s = math.sin(h)
-        for j in range(4):
-            pa = hl if j == 0 or j == 3 else -hl
-            pb = hw if j < 2 else -hw
-            px = x + c * pa - s * pb
-            py = y + s * pa + c * pb
-            if box == 0:
-                ca[j, 0] = px
-                ca[j, 1] = py
-            else:
-                cb[j, 0] = px
-                cb[j, 1] = py
-    if axis_test:
-        apart = False
-        for box in range(2):
-            h = ah if box == 0 else bh
-            c = math.cos(h)
-            s = math.sin(h)
-            for axis in range(2):
-                if axis == 0:
-                    ux, uy = c, s
-                else:
-                    ux, uy = -s, c
-                amax = bmax = -math.inf
-                amin = bmin = math.inf
-                for j in range(4):
-                    qa = ca[j, 0] * ux + ca[j, 1] * uy
-                    qb = cb[j, 0] * ux + cb[j, 1] * uy
-                    amax = max(amax, qa)
-                    amin = min(amin, qa)
-                    bmax = max(bmax, qb)
-                    bmin = min(bmin, qb)
-                if amax < bmin or bmax < amin:
-                    apart = True
-                    break
-            if apart:
-                break
-        if not apart:
-            return -1
+    _corners(ax, ay, ah, al, aw, ca)
+    _corners(bx, by, bh, bl, bw, cb)
+    if axis_test and not _separated(ca, cb, ah, bh):
+        return -1
     e = np.empty((32, 3))
     best = math.inf
     m = 0

@@ -99,3 +99,15 @@ def test_touching_and_symmetric_boxes() -> None:
     turned = Box(0.0, -2.25, math.pi, 4.0, 2.0)  # cos(pi) rounds: 0.25 to ~1e-16
     assert geometry.distance(a, turned) == pytest.approx(0.25, abs=1e-12)
     assert geometry.distance(a, turned) == geometry.distance_reference(a, turned)
+
+
+def test_compiled_overlap_is_the_reference() -> None:
+    """overlap (screen + compiled axis test) == overlap_reference on random pairs."""
+    rng = random.Random(3)
+    hits = 0
+    for i in range(20000):
+        a, b = _random_pair(rng, i)
+        expected = geometry.overlap_reference(a, b)
+        assert overlap(a, b) is expected, (a, b)
+        hits += expected
+    assert 1000 < hits < 19000
