@@ -51,12 +51,6 @@ from espp_traffic.vehicle.params import VehicleParams
 
 __all__ = ["PlantDiagnostics", "VehicleModel"]
 
-_MODES = {
-    Longitudinal.FULL_BRAKE: MODE_FULL_BRAKE,
-    Longitudinal.HOLD_SPEED: MODE_HOLD,
-    Longitudinal.ACCEL: MODE_ACCEL,
-}
-
 SATURATION_FORCE_RATIO = 0.95
 """``|F| / D`` of an axle (``D`` its peak force) above which its tyre counts as saturated."""
 
@@ -183,6 +177,8 @@ class VehicleModel:
         (:mod:`espp_traffic.vehicle.kernel`); False: the modular reference."""
         self._k = kernel_constants(self._c, self.abs_params)
         self._ctrl = np.zeros(4)
+        # the same every period: (period, substep) -> (n, h, rise_f, rise_r)
+        self._periods: dict[tuple[float, float], tuple[int, float, float, float]] = {}
 
     # ------------------------------------------------------------------ views
     @property
@@ -287,11 +283,26 @@ class VehicleModel:
         self._abs_active = False
         self.t_s += period_s
 
+    def _period(self, period_s: float) -> tuple[int, float, float, float]:
+        """Sub-steps, their length and the brake ramp's rise per sub-step of a period.
+
+        Computed once per distinct ``period_s`` (the closed loop's is always the same)
+        by :meth:`_substeps` and the controller's ``ramp_rise_nm``, the same values.
+        """
+        key = (period_s, self.substep_s)
+        got = self._periods.get(key)
+        if got is None:
+            n, h = self._substeps(period_s)
+            got = (n, h, *self._control.ramp_rise_nm(h))
+            if len(self._periods) < 8:
+                self._periods[key] = got
+        return got
+
     def advance(self, cmd: Command, period_s: float) -> None:
         """Advance by ``period_s`` under ``cmd`` in equal sub-steps of at most
         ``substep_s``, running the steering actuator, the longitudinal
         controller, the brake ramp and the ABS in every sub-step."""
-        n, h = self._substeps(period_s)
+        n, h, rise_f, rise_r = self._period(period_s)
         c = self._c
         finite("cmd.steer_rad", cmd.steer_rad)
         s = self._s
@@ -299,7 +310,6 @@ class VehicleModel:
         control.begin(cmd, s[3])
         ms, mr = c.max_steer, c.max_rate
         steer_cmd = min(max(cmd.steer_rad, -ms), ms)
-        rise_f, rise_r = control.ramp_rise_nm(h)
         ramp = self._ramp
         if self.use_kernel:
             self._advance_kernel(n, h, steer_cmd, rise_f, rise_r)
@@ -338,11 +348,17 @@ class VehicleModel:
         ctrl[3] = ramp.rear_nm
         s_arr = np.array(self._s)
         mode = control._mode
+        if mode is Longitudinal.HOLD_SPEED:
+            code = MODE_HOLD
+        elif mode is Longitudinal.ACCEL:
+            code = MODE_ACCEL
+        else:  # FULL_BRAKE, or no command yet
+            code = MODE_FULL_BRAKE
         ax, ay, rate, tbf, tbr, td, abs_any = advance_substeps(
             s_arr,
             ctrl,
             self._k,
-            _MODES[mode] if mode is not None else MODE_FULL_BRAKE,
+            code,
             control._target,
             control._accel_cmd,
             steer_cmd,
