@@ -19,7 +19,9 @@ touches all of them alike and their ratio is worth more than any one figure:
    factor is simulated seconds from the takeover to the run's end per wall second
    of the loop. The baseline is the same network, traffic, seed and step with SUMO
    driving every vehicle (the ego too) for the same simulated time
-   (:meth:`~espp_traffic.sim.world.SumoWorld.coast`).
+   (:meth:`~espp_traffic.sim.world.SumoWorld.coast`). Per run also the loop's wall and
+   CPU time (this process's, ``time.process_time``) per control step: on a shared
+   machine the CPU time moves less with the load than the wall time does.
 
 The first closed-loop run (seed ``seeds``, not reported) warms the imports, the
 compiled kernels and the solver's first-call costs. Nothing here is asserted against
@@ -38,6 +40,7 @@ from importlib import metadata
 from typing import Any
 
 from espp_traffic.loop import LoopStep, run_closed_loop
+from espp_traffic.planning import CONTROL_PERIOD_S
 from espp_traffic.runner import build_planner, build_plant, make_world
 from espp_traffic.schema import RunSpec, ScenarioParams
 from espp_traffic.types import EgoState, ObstacleState
@@ -68,6 +71,8 @@ class BenchReport:
     closed_loop_rtf: float | None
     sumo_only_rtf: float | None
     ratio_sumo_only_to_closed_loop: float | None
+    closed_loop_us_per_step: float | None
+    closed_loop_cpu_us_per_step: float | None
     closed_loop_runs: list[dict[str, Any]]
     sumo_only_runs: list[dict[str, Any]]
     load_average: dict[str, list[float]]
@@ -227,22 +232,27 @@ def closed_loop(spec: RunSpec) -> dict[str, Any]:
     try:
         t0 = time.perf_counter()
         ego0 = world.start()
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         params = vehicle_params(spec.scenario.vehicle)
         outcome = run_closed_loop(
             world, build_planner(spec, world), build_plant(spec, ego0), spec, params
         )
-        t2 = time.perf_counter()
+        t2, c2 = time.perf_counter(), time.process_time()
     finally:
         world.close()
     sim_s = outcome.fields.get("sim_time_s")
     loop_s = t2 - t1
+    steps = round(sim_s / CONTROL_PERIOD_S) if sim_s else 0
     return {
         "seed": spec.seed,
         "end_reason": outcome.fields.get("end_reason"),
         "sim_s": sim_s,
         "start_wall_s": t1 - t0,
         "loop_wall_s": loop_s,
+        "loop_cpu_s": c2 - c1,
+        "control_steps": steps,
+        "us_per_step": 1e6 * loop_s / steps if steps else None,
+        "cpu_us_per_step": 1e6 * (c2 - c1) / steps if steps else None,
         "rtf": sim_s / loop_s if sim_s else None,
     }
 
@@ -327,6 +337,8 @@ def run_bench(
     floor_rtf = [r["rtf"] for r in floors]
     cl = statistics.median(loop_rtf) if loop_rtf else None
     so = statistics.median(floor_rtf) if floor_rtf else None
+    per_step = [r["us_per_step"] for r in loops if r["us_per_step"]]
+    cpu_step = [r["cpu_us_per_step"] for r in loops if r["cpu_us_per_step"]]
     return BenchReport(
         planner=planner,
         network=network,
@@ -340,6 +352,8 @@ def run_bench(
         closed_loop_rtf=cl,
         sumo_only_rtf=so,
         ratio_sumo_only_to_closed_loop=so / cl if cl and so else None,
+        closed_loop_us_per_step=statistics.median(per_step) if per_step else None,
+        closed_loop_cpu_us_per_step=statistics.median(cpu_step) if cpu_step else None,
         closed_loop_runs=loops,
         sumo_only_runs=floors,
         load_average={"start": load_start, "end": _load()},

@@ -127,6 +127,14 @@ def test_bench_json_has_every_field_with_its_type(capsys: pytest.CaptureFixture[
     # the baseline covers the closed loop's simulated time, same seed
     assert alone["sim_s"] == loop["sim_s"] > 0.0 and alone["seed"] == loop["seed"] == 0
     assert out["closed_loop_rtf"] == pytest.approx(loop["sim_s"] / loop["loop_wall_s"])
+    assert loop["control_steps"] == round(loop["sim_s"] / 0.01)
+    assert out["closed_loop_us_per_step"] == pytest.approx(
+        1e6 * loop["loop_wall_s"] / loop["control_steps"]
+    )
+    assert out["closed_loop_cpu_us_per_step"] == pytest.approx(
+        1e6 * loop["loop_cpu_s"] / loop["control_steps"]
+    )
+    assert loop["loop_cpu_s"] > 0.0
     assert sorted(out["per_obstacle_median_us"]) == sorted(
         str(n) for n in bench_mod.OBSTACLE_COUNTS
     )

@@ -73,7 +73,9 @@ def main(args: argparse.Namespace) -> int:
         f"  planner step p50 / p99:   {report.planner_step_p50_ms:.3f} / "
         f"{report.planner_step_p99_ms:.3f} ms ({report.planner_steps} steps)",
         f"  per obstacle in range:    {report.per_obstacle_us:.1f} us",
-        f"  closed loop in SUMO:      {f(report.closed_loop_rtf, '.1f')}x real time",
+        f"  closed loop in SUMO:      {f(report.closed_loop_rtf, '.1f')}x real time, "
+        f"{f(report.closed_loop_us_per_step, '.0f')} us per control step "
+        f"({f(report.closed_loop_cpu_us_per_step, '.0f')} us CPU)",
         f"  SUMO alone:               {f(report.sumo_only_rtf, '.1f')}x real time",
         f"  SUMO alone / closed loop: {f(report.ratio_sumo_only_to_closed_loop, '.1f')}",
         f"  load average (1, 5, 15 min): start {load['start']}, end {load['end']}",
