@@ -178,10 +178,6 @@ def _role(vehicle_id: str) -> str:
     return "cutter" if vehicle_id == CUTTER_ID else "traffic"
 
 
-def _obstacle_box(o: ObstacleState) -> Box:
-    return Box(o.x_m, o.y_m, o.heading_rad, o.length_m, o.width_m)
-
-
 def _ttc(ego_box: Box, ego_vx: float, o: ObstacleState) -> float:
     """Gap over closing speed to an obstacle ahead that overlaps laterally."""
     if abs(o.y_m - ego_box.y_m) >= 0.5 * (o.width_m + ego_box.width_m):
@@ -454,12 +450,12 @@ class Response(_LastStep):
             self._trigger_t = step.t_s
         if step.cutin_started:
             ego = act.ego_after
-            if ego.speed_mps > 1.0:
-                course = ego.heading_rad + ego.sideslip_rad
+            v = ego.speed_mps
+            if v > 1.0:
+                # EgoState.sideslip_rad with its speed test (v > 1 m/s passes it)
+                course = ego.heading_rad + math.atan2(ego.vy_mps, ego.vx_mps)
                 if self._prev_course is not None:
-                    self._curv_sum += abs(course - self._prev_course) / (
-                        ego.speed_mps * step.period_s
-                    )
+                    self._curv_sum += abs(course - self._prev_course) / (v * step.period_s)
                     self._curv_n += 1
                 self._prev_course = course
             else:
@@ -543,16 +539,20 @@ class Proximity:
 
     def update(self, step: LoopStep) -> None:
         ego_box = step.ego_box
+        if not step.obstacles:
+            return
+        ex, ey, er = ego_box.x_m, ego_box.y_m, ego_box.circumradius_m
+        started, contact, boxes = step.cutin_started, step.contact, step.obstacle_boxes
         for i, o in enumerate(step.obstacles):
-            if i == step.contact:
+            if i == contact:
                 self._min_dist = 0.0
                 break
-            ob = step.obstacle_boxes[i]
-            dx, dy = ob.x_m - ego_box.x_m, ob.y_m - ego_box.y_m
-            reach = ob.circumradius_m + ego_box.circumradius_m
+            ob = boxes[i]
+            dx, dy = ob.x_m - ex, ob.y_m - ey
+            reach = ob.circumradius_m + er
             if dx * dx + dy * dy < (reach + self._min_dist) ** 2:
                 self._min_dist = min(self._min_dist, distance(ego_box, ob))
-            if step.cutin_started:
+            if started:
                 self._min_ttc = min(self._min_ttc, _ttc(ego_box, step.ego.vx_mps, o))
 
     def fields(self) -> dict[str, Any]:
@@ -699,9 +699,18 @@ def _step_facts(
     """The ego's body box, every obstacle's box, and the index of the first obstacle
     the ego overlaps."""
     ego_box = body_box(ego.x_m, ego.y_m, ego.heading_rad, p.lf_m, p.lr_m, p.length_m, p.width_m)
-    boxes = tuple(_obstacle_box(o) for o in obstacles)
-    contact = next((i for i, b in enumerate(boxes) if overlap(ego_box, b)), None)
-    return ego_box, boxes, contact
+    if not obstacles:
+        return ego_box, (), None
+    boxes = tuple([Box(o.x_m, o.y_m, o.heading_rad, o.length_m, o.width_m) for o in obstacles])
+    ex, ey, er = ego_box.x_m, ego_box.y_m, ego_box.circumradius_m
+    for i, b in enumerate(boxes):
+        dx, dy = b.x_m - ex, b.y_m - ey
+        # overlap's own screen (the same operations), then its axis test
+        if dx * dx + dy * dy > (er + b.circumradius_m) ** 2:
+            continue
+        if overlap(ego_box, b):
+            return ego_box, boxes, i
+    return ego_box, boxes, None
 
 
 _CUTIN_VALUES = operator.attrgetter(*(f.name for f in dataclasses.fields(CutinInfo)))
