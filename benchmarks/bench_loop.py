@@ -51,8 +51,9 @@ def main(argv: list[str] | None = None) -> int:
         "planner step p50 <= 0.2 ms (espp_apf), <= 5 us per obstacle in range.",
         "",
         "| planner | step p50 ms | step p99 ms | us / obstacle | closed loop RTF | "
-        "SUMO alone RTF | ratio | load 1 min (start, end) |",
-        "|---|---|---|---|---|---|---|---|",
+        "SUMO alone RTF | ratio | loop us / control step (wall, CPU) | "
+        "load 1 min (start, end) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in reports:
         load = r["load_average"]
@@ -61,11 +62,20 @@ def main(argv: list[str] | None = None) -> int:
             f"{r['planner_step_p99_ms']:.3f} | {r['per_obstacle_us']:.1f} | "
             f"{f(r['closed_loop_rtf'], '.1f')} | {f(r['sumo_only_rtf'], '.0f')} | "
             f"{f(r['ratio_sumo_only_to_closed_loop'], '.1f')} | "
+            f"{f(r['closed_loop_us_per_step'], '.0f')}, "
+            f"{f(r['closed_loop_cpu_us_per_step'], '.0f')} | "
             f"{load['start'][0] if load['start'] else '-'}, "
             f"{load['end'][0] if load['end'] else '-'} |"
         )
     versions = reports[0]["versions"] if reports else {}
-    lines += ["", "Versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()) + "."]
+    lines += [
+        "",
+        "The loop's time per 10 ms control step is the median over the seeds of its wall "
+        "time and of this process's CPU time (`time.process_time`, SUMO included: libsumo "
+        "runs in the process); on a shared machine the CPU time moves less with the load.",
+        "",
+        "Versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()) + ".",
+    ]
     (args.out / "loop.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
     print("\n".join(lines))
     return 0
