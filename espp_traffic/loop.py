@@ -479,7 +479,9 @@ class Dynamics:
     heading, lateral acceleration, combined acceleration ``hypot(a_x, a_y)`` (the
     tyre forces over the mass, body frame: how much of the friction circle
     ``mu g`` the ego used), sideslip; ``tyre_saturation_s`` is the time the plant
-    reported a saturated tyre at the end of a period.
+    reported a saturated tyre at the end of a period (its ``diagnostics.tyre_saturated``,
+    or its own ``tyre_saturated`` property when it has one, the same flag without the
+    rest of the diagnostics: :attr:`espp_traffic.vehicle.model.VehicleModel.tyre_saturated`).
     """
 
     def __init__(self, plant: Plant) -> None:
@@ -504,9 +506,8 @@ class Dynamics:
         self._ay = max(self._ay, abs(ego.ay_mps2))
         self._a2 = max(self._a2, ego.ax_mps2 * ego.ax_mps2 + ego.ay_mps2 * ego.ay_mps2)
         self._beta = max(self._beta, abs(ego.sideslip_rad))
-        plant = self.plant
-        # the plant is at ego_after now
-        if plant.tyre_saturated if self._flag_only else plant.diagnostics.tyre_saturated:  # type: ignore[attr-defined]
+        plant: Any = self.plant  # the plant is at ego_after now
+        if plant.tyre_saturated if self._flag_only else plant.diagnostics.tyre_saturated:
             self._sat_steps += 1
 
     def fields(self) -> dict[str, Any]:

@@ -281,3 +281,74 @@ def test_cli_trace_keeps_millimetres_far_down_the_road(tmp_path) -> None:
     back = pd.read_csv(path)
     assert back["x_m"][0] == 12345.678912345  # %.6g would give 12345.7
     assert back["y_m"][0] == -1.2345678
+
+
+# ------------------------------------------------------------- per-step bookkeeping
+
+
+def test_each_step_keeps_the_cutin_as_it_was_then() -> None:
+    """The loop's cut-in snapshots: a copy per change, never the world's live object."""
+    import copy
+    import dataclasses
+
+    from espp_traffic.loop import _CutinSnapshots
+
+    live = CutinInfo(cutter_id="cutter")
+    snap = _CutinSnapshots()
+    first = snap(live)
+    assert first is not live and first == copy.copy(live)
+    assert snap(live) is first  # unchanged: the same snapshot again
+    live.start_time_s = 1.25
+    live.peak_lat_speed_mps = 0.4
+    second = snap(live)
+    assert second is not first and second == copy.copy(live)
+    assert first.start_time_s is None and first.peak_lat_speed_mps == 0.0  # kept as it was
+    live.peak_lat_speed_mps = 0.7
+    third = snap(live)
+    assert second.peak_lat_speed_mps == 0.4 and third.peak_lat_speed_mps == 0.7
+    # every field of CutinInfo travels into the snapshot
+    for f in dataclasses.fields(CutinInfo):
+        if f.name != "cutter_id":
+            setattr(live, f.name, 3.5)
+    assert dataclasses.asdict(snap(live)) == dataclasses.asdict(live)
+
+
+def test_dynamics_reads_the_plants_own_saturation_flag() -> None:
+    """A plant with a ``tyre_saturated`` property is read through it, others through
+    their diagnostics; the counted time is the same either way."""
+
+    class _Diag:
+        tyre_saturated = True
+
+    class WithDiagnostics:
+        t_s = 0.0
+        diagnostics = _Diag()
+
+    class WithFlag(WithDiagnostics):
+        @property
+        def tyre_saturated(self) -> bool:
+            return True
+
+        @property
+        def diagnostics(self) -> _Diag:  # type: ignore[override]
+            raise AssertionError("the flag alone must be read")
+
+    ego = EgoState(0.0, 0.0, 0.0, 0.0, 20.0)
+    step = LoopStep(
+        k=0,
+        t_s=1.0,
+        period_s=0.01,
+        ego=ego,
+        ego_box=Box(0.0, 0.0, 0.0, L, W),
+        obstacles=(),
+        obstacle_boxes=(),
+        contact=None,
+        cutin=CutinInfo(start_time_s=0.5),
+        end_reason=None,
+        action=Action(Command(0.0), None, 0.1, ego),
+    )
+    for plant in (WithDiagnostics(), WithFlag()):
+        d = Dynamics(plant)  # type: ignore[arg-type]
+        d.update(step)
+        d.update(step)
+        assert d.fields()["tyre_saturation_s"] == pytest.approx(0.02)
