@@ -153,15 +153,20 @@ def _separated(ca: np.ndarray, cb: np.ndarray, ah: float, bh: float) -> bool:
                 ux, uy = c, s
             else:
                 ux, uy = -s, c
-            amax = bmax = -math.inf
-            amin = bmin = math.inf
-            for j in range(4):
+            # max() and min() of a list, as Python takes them (the first, then any larger)
+            amax = amin = ca[0, 0] * ux + ca[0, 1] * uy
+            bmax = bmin = cb[0, 0] * ux + cb[0, 1] * uy
+            for j in range(1, 4):
                 qa = ca[j, 0] * ux + ca[j, 1] * uy
                 qb = cb[j, 0] * ux + cb[j, 1] * uy
-                amax = max(amax, qa)
-                amin = min(amin, qa)
-                bmax = max(bmax, qb)
-                bmin = min(bmin, qb)
+                if qa > amax:
+                    amax = qa
+                if qa < amin:
+                    amin = qa
+                if qb > bmax:
+                    bmax = qb
+                if qb < bmin:
+                    bmin = qb
             if amax < bmin or bmax < amin:
                 return True
     return False
@@ -288,6 +293,8 @@ def distance(a: Box, b: Box) -> float:
     )  # fmt: skip
     if n < 0:
         return 0.0
+    if n == 0:  # no finite offset (not a number in a coordinate), as the plain loop's start
+        return math.inf
     hypot = math.hypot
     return min([hypot(out[q, 0], out[q, 1]) for q in range(n)])
 

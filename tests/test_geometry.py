@@ -111,3 +111,17 @@ def test_compiled_overlap_is_the_reference() -> None:
         assert overlap(a, b) is expected, (a, b)
         hits += expected
     assert 1000 < hits < 19000
+
+
+def test_not_a_number_gives_the_plain_answer() -> None:
+    """A NaN coordinate takes the same path through the compiled tests as the plain ones."""
+    a = Box(0.0, 0.0, 0.0, 4.0, 2.0)
+    for b in (
+        Box(math.nan, 0.0, 0.0, 4.0, 2.0),
+        Box(3.0, 1.0, math.nan, 4.0, 2.0),
+        Box(9.0, 0.0, 0.0, math.nan, 2.0),
+        Box(2.0, 0.5, 0.3, 4.0, math.nan),
+    ):
+        assert overlap(a, b) is geometry.overlap_reference(a, b), b
+        d, ref = geometry.distance(a, b), geometry.distance_reference(a, b)
+        assert d == ref or (math.isnan(d) and math.isnan(ref)), (b, d, ref)
