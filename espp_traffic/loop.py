@@ -33,7 +33,9 @@ Everything the row reports is measured by an observer (:class:`Observer`:
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
+import operator
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -174,10 +176,6 @@ class LoopOutcome:
 
 def _role(vehicle_id: str) -> str:
     return "cutter" if vehicle_id == CUTTER_ID else "traffic"
-
-
-def _obstacle_box(o: ObstacleState) -> Box:
-    return Box(o.x_m, o.y_m, o.heading_rad, o.length_m, o.width_m)
 
 
 def _ttc(ego_box: Box, ego_vx: float, o: ObstacleState) -> float:
@@ -452,12 +450,12 @@ class Response(_LastStep):
             self._trigger_t = step.t_s
         if step.cutin_started:
             ego = act.ego_after
-            if ego.speed_mps > 1.0:
-                course = ego.heading_rad + ego.sideslip_rad
+            v = ego.speed_mps
+            if v > 1.0:
+                # EgoState.sideslip_rad with its speed test (v > 1 m/s passes it)
+                course = ego.heading_rad + math.atan2(ego.vy_mps, ego.vx_mps)
                 if self._prev_course is not None:
-                    self._curv_sum += abs(course - self._prev_course) / (
-                        ego.speed_mps * step.period_s
-                    )
+                    self._curv_sum += abs(course - self._prev_course) / (v * step.period_s)
                     self._curv_n += 1
                 self._prev_course = course
             else:
@@ -481,11 +479,16 @@ class Dynamics:
     heading, lateral acceleration, combined acceleration ``hypot(a_x, a_y)`` (the
     tyre forces over the mass, body frame: how much of the friction circle
     ``mu g`` the ego used), sideslip; ``tyre_saturation_s`` is the time the plant
-    reported a saturated tyre at the end of a period.
+    reported a saturated tyre at the end of a period (its ``diagnostics.tyre_saturated``,
+    or its own ``tyre_saturated`` property when it has one, the same flag without the
+    rest of the diagnostics: :attr:`espp_traffic.vehicle.model.VehicleModel.tyre_saturated`).
     """
 
     def __init__(self, plant: Plant) -> None:
         self.plant = plant
+        # a plant with a ``tyre_saturated`` property of its own (VehicleModel) gives the
+        # flag without building its whole diagnostics; any other plant its diagnostics'
+        self._flag_only = isinstance(getattr(type(plant), "tyre_saturated", None), property)
         self._steer = self._rate = self._heading = self._ay = self._beta = 0.0
         self._a2 = 0.0  # the largest a_x^2 + a_y^2
         self._sat_steps = 0
@@ -503,7 +506,8 @@ class Dynamics:
         self._ay = max(self._ay, abs(ego.ay_mps2))
         self._a2 = max(self._a2, ego.ax_mps2 * ego.ax_mps2 + ego.ay_mps2 * ego.ay_mps2)
         self._beta = max(self._beta, abs(ego.sideslip_rad))
-        if self.plant.diagnostics.tyre_saturated:  # the plant is at ego_after now
+        plant: Any = self.plant  # the plant is at ego_after now
+        if plant.tyre_saturated if self._flag_only else plant.diagnostics.tyre_saturated:
             self._sat_steps += 1
 
     def fields(self) -> dict[str, Any]:
@@ -536,16 +540,20 @@ class Proximity:
 
     def update(self, step: LoopStep) -> None:
         ego_box = step.ego_box
+        if not step.obstacles:
+            return
+        ex, ey, er = ego_box.x_m, ego_box.y_m, ego_box.circumradius_m
+        started, contact, boxes = step.cutin_started, step.contact, step.obstacle_boxes
         for i, o in enumerate(step.obstacles):
-            if i == step.contact:
+            if i == contact:
                 self._min_dist = 0.0
                 break
-            ob = step.obstacle_boxes[i]
-            dx, dy = ob.x_m - ego_box.x_m, ob.y_m - ego_box.y_m
-            reach = ob.circumradius_m + ego_box.circumradius_m
+            ob = boxes[i]
+            dx, dy = ob.x_m - ex, ob.y_m - ey
+            reach = ob.circumradius_m + er
             if dx * dx + dy * dy < (reach + self._min_dist) ** 2:
                 self._min_dist = min(self._min_dist, distance(ego_box, ob))
-            if step.cutin_started:
+            if started:
                 self._min_ttc = min(self._min_ttc, _ttc(ego_box, step.ego.vx_mps, o))
 
     def fields(self) -> dict[str, Any]:
@@ -692,9 +700,43 @@ def _step_facts(
     """The ego's body box, every obstacle's box, and the index of the first obstacle
     the ego overlaps."""
     ego_box = body_box(ego.x_m, ego.y_m, ego.heading_rad, p.lf_m, p.lr_m, p.length_m, p.width_m)
-    boxes = tuple(_obstacle_box(o) for o in obstacles)
-    contact = next((i for i, b in enumerate(boxes) if overlap(ego_box, b)), None)
-    return ego_box, boxes, contact
+    if not obstacles:
+        return ego_box, (), None
+    boxes = tuple([Box(o.x_m, o.y_m, o.heading_rad, o.length_m, o.width_m) for o in obstacles])
+    ex, ey, er = ego_box.x_m, ego_box.y_m, ego_box.circumradius_m
+    for i, b in enumerate(boxes):
+        dx, dy = b.x_m - ex, b.y_m - ey
+        # overlap's own screen (the same operations), then its axis test
+        if dx * dx + dy * dy > (er + b.circumradius_m) ** 2:
+            continue
+        if overlap(ego_box, b):
+            return ego_box, boxes, i
+    return ego_box, boxes, None
+
+
+_CUTIN_VALUES = operator.attrgetter(*(f.name for f in dataclasses.fields(CutinInfo)))
+
+
+class _CutinSnapshots:
+    """``copy.copy(world.cutin())`` of every step, without a copy per step.
+
+    The world fills its one :class:`CutinInfo` in place as the cut-in happens; each
+    step keeps a copy of it as it was then. While its values stay the same the copy
+    of the step before is handed out again (a step's ``cutin`` is read, never written).
+    """
+
+    def __init__(self) -> None:
+        self._values: tuple[Any, ...] | None = None
+        self._copy: CutinInfo | None = None
+
+    def __call__(self, info: CutinInfo) -> CutinInfo:
+        if type(info) is not CutinInfo:  # a world's own kind: copied as before
+            return copy.copy(info)
+        values = _CUTIN_VALUES(info)
+        if self._copy is None or values != self._values:
+            self._values = values
+            self._copy = CutinInfo(*values)
+        return self._copy
 
 
 def run_closed_loop(
@@ -721,18 +763,19 @@ def run_closed_loop(
     if recorder is not None:
         watching.append(recorder)
 
+    snapshot = _CutinSnapshots()
     ego = plant.ego_state()
     k = 0
     while True:
         t = k * ts
         obstacles = tuple(world.obstacles(t))
-        info = copy.copy(world.cutin())
+        info = snapshot(world.cutin())
         ego_box, boxes, contact = _step_facts(ego, obstacles, ego_params)
         end = ending.check(t, ego, contact, info)
         action: Action | None = None
         if end is None:
             c0 = time.perf_counter()
-            cmd = planner.step(t, ego, list(obstacles))
+            cmd = planner.step(t, ego, obstacles)
             compute_ms = (time.perf_counter() - c0) * 1e3
             plant.advance(cmd, ts)
             ego_after = plant.ego_state()
