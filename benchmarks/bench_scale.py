@@ -38,6 +38,7 @@ import argparse
 import csv
 import gc
 import importlib.util
+import itertools
 import json
 import math
 import os
@@ -238,14 +239,26 @@ def _exponent(points: dict[int, float]) -> float | None:
     return math.log(points[ns[-1]] / points[ns[0]]) / math.log(ns[-1] / ns[0])
 
 
-def dask_case(n_runs: int) -> dict[str, Any]:
-    """A 2,000-run harness batch on a LocalCluster of 4 worker processes, against the
-    runs' own time: overhead per run = (wall x workers - sum of run times) / runs."""
-    from distributed import LocalCluster
+#: the Dask case: a LocalCluster of this many worker processes, one thread each
+DASK_WORKERS = 4
+#: runs in each Dask batch
+DASK_RUNS = 2000
+DASK_JSON = RESULTS / "scale-dask.json"
 
-    from espp_traffic.batch import BatchSpec, read_runs, run_batch
 
-    spec = BatchSpec(
+def trivial_run(spec: Any, *, trace: bool = False) -> Any:
+    """A run that returns at once (its row: the run's identity and scenario), so a batch
+    of them measures the executor and the scheduler alone. Imported by the workers as
+    ``bench_scale:trivial_run`` (this folder is on their path)."""
+    from espp_traffic.schema import RunResult, scenario_columns
+
+    return RunResult(**scenario_columns(spec), end_reason="standstill")
+
+
+def _dask_spec(n_runs: int) -> Any:
+    from espp_traffic.batch import BatchSpec
+
+    return BatchSpec(
         name="bench-scale-dask",
         planners=["cpf_cs", "apf_fb", "apf_no_lr", "espp_apf"],
         sampling={"method": "sobol", "n": n_runs // 4},
@@ -256,23 +269,208 @@ def dask_case(n_runs: int) -> dict[str, Any]:
         },
         traces="none",
     )
+
+
+class _TimedRuns:
+    """A batch's runs (``BatchRuns``) that time the client's building of each run and
+    note when the last run was taken for submission (the start of the batch's tail)."""
+
+    def __init__(self, runs: Any) -> None:
+        self.runs = runs
+        self.build_s = 0.0
+        self.last_taken: float | None = None
+
+    def __len__(self) -> int:
+        return len(self.runs)
+
+    def index_of(self, rid: str) -> int | None:
+        return self.runs.index_of(rid)
+
+    def iter_missing(self, done: Any) -> Any:
+        it = self.runs.iter_missing(done)
+        while True:
+            t = time.perf_counter()
+            run = next(it, None)
+            now = time.perf_counter()
+            self.build_s += now - t
+            if run is None:
+                return
+            self.last_taken = now
+            yield run
+
+
+def _client_handling_s(out: Path, rows: list[dict[str, Any]]) -> float:
+    """Seconds per run of what ``run_batch`` does with each finished run on the client
+    (the sink's append of its row, and a ``Progress``), on these rows again."""
+    from espp_traffic.batch.executor import Progress
+    from espp_traffic.batch.sink import RunsWriter
+
+    again = out / "again"
+    again.mkdir()
+    t0 = time.perf_counter()
+    with RunsWriter(again) as writer:
+        for k, row in enumerate(rows, 1):
+            writer.append(row)
+            Progress(done=k, failed=0, total=len(rows), skipped=0, rate_per_min=1.0, eta_s=0.0)
+    return (time.perf_counter() - t0) / max(len(rows), 1)
+
+
+def _payload(spec: Any, run_fn: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Pickled bytes per run of what a task carries (its runs and options) and returns
+    (its records), for a one-run task and a full one, and the client's time to pickle
+    a run's share of a full task."""
+    import pickle
+
+    from espp_traffic.batch.executor import DASK_MAX_CHUNK, RunRecord
+    from espp_traffic.batch.sampling import BatchRuns
+
+    runs = BatchRuns(spec)[:DASK_MAX_CHUNK]
+    records = [RunRecord(row=row) for row in rows[:DASK_MAX_CHUNK]]
+    one = len(pickle.dumps((runs[:1], spec.traces, run_fn, spec.time_limit_s), protocol=5))
+    full = pickle.dumps((runs, spec.traces, run_fn, spec.time_limit_s), protocol=5)
+    t0 = time.perf_counter()
+    for _ in range(10):
+        pickle.dumps((runs, spec.traces, run_fn, spec.time_limit_s), protocol=5)
+    pickle_s = (time.perf_counter() - t0) / (10 * len(runs))
+    return {
+        "task_bytes_one_run": one,
+        "task_bytes_per_run_full": len(full) / len(runs),
+        "result_bytes_per_run": len(pickle.dumps(records[:1], protocol=5)),
+        "result_bytes_per_run_full": len(pickle.dumps(records, protocol=5)) / len(records),
+        "pickle_s_per_run": pickle_s,
+        "full_task_runs": len(runs),
+    }
+
+
+def _dask_batch(address: str, client: Any, spec: Any, run_fn: str, runner: Any) -> dict:
+    """One batch through ``runner`` (``run_batch``) on the cluster, and where its
+    worker-time went. The worker-time ``workers x wall`` is split exactly into the
+    runs' own time (the rows' ``wall_s``), the rest of each task (``execute_runs``
+    around the runs, the results' pickling), and each worker's idle time before its
+    first task (start: the client's connection, the first imports), between tasks
+    (round trips the window did not hide), and after its last task (the tail: the
+    window draining); from the scheduler's task stream (compute start and stop of
+    every task)."""
+    from distributed import get_task_stream
+
+    from espp_traffic.batch.sampling import BatchRuns
+    from espp_traffic.batch.sink import read_rows
+
     out = Path(tempfile.mkdtemp(prefix="bench-scale-dask-"))
+    load_before = ", ".join(f"{x:.2f}" for x in os.getloadavg())
     try:
-        with LocalCluster(n_workers=4, threads_per_worker=1, processes=True) as cluster:
-            t0 = time.perf_counter()
-            outcome = run_batch(spec, out, scheduler=cluster.scheduler_address)
+        runs = _TimedRuns(BatchRuns(spec))
+        stamps: list[float] = []
+        with get_task_stream(client=client) as ts:
+            t0, w0 = time.perf_counter(), time.time()
+            outcome = runner(
+                spec,
+                out,
+                scheduler=address,
+                run_fn=run_fn,
+                runs=runs,
+                progress=lambda _: stamps.append(time.perf_counter()),
+            )
             wall = time.perf_counter() - t0
-        rows = read_runs(out)
+        rows = read_rows(out)
+        handling_s = _client_handling_s(out, rows)
+        payload = _payload(spec, run_fn, rows)
     finally:
         shutil.rmtree(out, ignore_errors=True)
-    busy = float(rows["wall_s"].sum())
+    w1 = w0 + wall
+    n = max(outcome.done, 1)
+    sum_run = sum(float(r["wall_s"]) for r in rows)
+    by_worker: dict[str, list[tuple[float, float]]] = {}
+    sizes = []
+    for rec in ts.data:
+        for ss in rec["startstops"]:
+            if ss["action"] == "compute":
+                by_worker.setdefault(rec["worker"], []).append((ss["start"], ss["stop"]))
+        sizes.append(int(str(rec["key"]).split("-")[-2]) if "espp-runs-" in str(rec["key"]) else 1)
+    compute = before = between = after = 0.0
+    for spans in by_worker.values():
+        spans.sort()
+        compute += sum(b - a for a, b in spans)
+        before += max(0.0, spans[0][0] - w0)
+        between += sum(max(0.0, c - b) for (_, b), (c, _) in itertools.pairwise(spans))
+        after += max(0.0, w1 - spans[-1][1])
+    before += wall * (DASK_WORKERS - len(by_worker))  # a worker that never got a task
+    ms = 1e3 / n
     return {
         "runs": outcome.done,
         "failed": outcome.failed,
+        "tasks": len(ts.data),
+        "runs_per_task_max": max(sizes, default=0),
+        "load_before": load_before,
+        "load_after": ", ".join(f"{x:.2f}" for x in os.getloadavg()),
         "wall_s": wall,
-        "sum_run_s": busy,
-        "overhead_per_run_ms": 1e3 * (wall * 4 - busy) / max(outcome.done, 1),
+        "sum_run_s": sum_run,
+        "overhead_per_run_ms": (wall * DASK_WORKERS - sum_run) * ms,
+        "split_per_run_ms": {
+            "in_task_outside_runs": (compute - sum_run) * ms,
+            "idle_before_first_task": before * ms,
+            "idle_between_tasks": between * ms,
+            "idle_after_last_task": after * ms,
+        },
+        "steady_overhead_per_run_ms": (compute - sum_run + between) * ms,
+        "first_result_s": stamps[0] - t0 if stamps else None,
+        "tail_s": wall - (runs.last_taken - t0) if runs.last_taken is not None else None,
+        "client_build_us_per_run": 1e6 * runs.build_s / n,
+        "client_handling_us_per_run": 1e6 * handling_s,
+        "payload": payload,
     }
+
+
+def _executor_before(rev: str) -> Any:
+    """``run_batch`` of ``espp_traffic/batch/executor.py`` at git revision ``rev``, as
+    a module the workers import by name (its folder goes on ``sys.path`` before the
+    cluster starts, and the workers inherit it)."""
+    text = subprocess.run(
+        ["git", "-C", str(ROOT), "show", f"{rev}:espp_traffic/batch/executor.py"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    folder = Path(tempfile.mkdtemp(prefix="bench-scale-before-"))
+    (folder / "executor_before.py").write_text(text, encoding="utf-8")
+    sys.path.insert(0, str(folder))
+    import executor_before  # type: ignore[import-not-found]
+
+    return executor_before.run_batch
+
+
+def dask_case(n_runs: int, *, harness: bool = True, before: str | None = None) -> dict:
+    """Batches of ``n_runs`` on one LocalCluster of :data:`DASK_WORKERS` worker
+    processes: the trivial run function on fresh workers (``trivial_cold``: their
+    first imports count) and again (``trivial_warm``), with the executor of git
+    revision ``before`` (``trivial_before``, fresh workers of their own), and the
+    harness runs (``harness``). Overhead per run = (wall x workers - the runs' own
+    time) / runs, split as :func:`_dask_batch` says."""
+    from distributed import Client, LocalCluster
+
+    from espp_traffic.batch import run_batch
+
+    spec = _dask_spec(n_runs)
+    out: dict[str, Any] = {}
+    old = _executor_before(before) if before else None
+    kwargs = {"n_workers": DASK_WORKERS, "threads_per_worker": 1, "processes": True}
+    kwargs |= {"dashboard_address": None, "silence_logs": 40}
+    if old is not None:
+        with LocalCluster(**kwargs) as cluster, Client(cluster, set_as_default=False) as c:
+            out["trivial_before"] = _dask_batch(
+                cluster.scheduler_address, c, spec, "bench_scale:trivial_run", old
+            )
+    with LocalCluster(**kwargs) as cluster, Client(cluster, set_as_default=False) as c:
+        for name in ("trivial_cold", "trivial_warm"):
+            out[name] = _dask_batch(
+                cluster.scheduler_address, c, spec, "bench_scale:trivial_run", run_batch
+            )
+            print(f"  {name}: {out[name]}", file=sys.stderr, flush=True)
+        if harness:
+            out["harness"] = _dask_batch(
+                cluster.scheduler_address, c, spec, "espp_traffic.runner:run_one", run_batch
+            )
+    return out
 
 
 def _fmt_s(x: float) -> str:
@@ -327,23 +525,80 @@ def _table(report: dict[str, Any]) -> str:
         lines.append(f"| {row['target']} | {row['measured']} | {row['met']} |")
     lines += ["", "## Not yet measured", ""]
     lines += [f"* {text}" for text in report["not_yet"]]
-    if "dask" in report:
-        d = report["dask"]
-        lines += [
-            "",
-            "## Dask",
-            "",
-            f"Load average before: {report.get('dask_load_before', report['load_before'])}. "
-            f"{d['runs']} harness runs ({d['failed']} failed) on a LocalCluster of 4 worker "
-            f"processes: {d['wall_s']:.1f} s wall, {d['sum_run_s']:.1f} s of runs; overhead "
-            f"per run {d['overhead_per_run_ms']:.2f} ms (wall x 4 workers less the runs' own "
-            "time, per run; target <= 2 ms). On 2 cores the 4 worker processes share the "
-            "CPU with each other and with other processes (the load above), so this is an upper "
-            "bound on the scheduler's own cost, not an isolated figure: it also holds the end "
-            "of the batch, when workers idle as the window drains, and the client handling "
-            "each result in this process.",
-        ]
+    lines += _dask_lines()
     return "\n".join(lines) + "\n"
+
+
+def _dask_report() -> dict[str, Any] | None:
+    """The Dask figures (``scale-dask.json``, written by ``--dask``), if any."""
+    return json.loads(DASK_JSON.read_text(encoding="utf-8")) if DASK_JSON.exists() else None
+
+
+#: the Dask batches in the order they are shown, with what each one is
+DASK_BATCHES = {
+    "trivial_before": "trivial runs, the executor before (one run a task)",
+    "trivial_cold": "trivial runs, fresh workers (their first imports count)",
+    "trivial_warm": "trivial runs, the same workers again",
+    "harness": "harness runs (the closed loop), the same workers",
+}
+
+
+def _dask_lines() -> list[str]:
+    """The Dask section of ``scale.md``, from ``scale-dask.json``."""
+    d = _dask_report()
+    if d is None:
+        return []
+    lines = [
+        "",
+        "## Dask",
+        "",
+        f"{d['runs']} runs (the spec of `_dask_spec`) per batch on a LocalCluster of "
+        f"{d['workers']} worker processes (one thread each); {d['machine']}. Written by "
+        f"`{d['command']}` into `benchmarks/results/scale-dask.json`. Overhead per run = "
+        "(wall x workers - the runs' own time, the rows' `wall_s`) / runs; it is split "
+        "exactly, from the scheduler's task stream, into the tasks' time outside the runs "
+        "and each worker's idle time before its first task (the client's connection, the "
+        "workers' first imports), between tasks (round trips the window of tasks in "
+        "flight did not hide) and after its last task (the tail). Steady = outside the "
+        "runs + between tasks. The trivial run function returns at once, so its batches "
+        "measure the executor and the scheduler alone.",
+        "",
+        "| batch | load before | wall | runs' time | tasks (most runs in one) | overhead "
+        "per run | outside runs | before first | between | after last (tail) | steady |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, what in DASK_BATCHES.items():
+        b = d["batches"].get(name)
+        if b is None:
+            continue
+        sp = b["split_per_run_ms"]
+        lines.append(
+            f"| {what} | {b['load_before']} | {b['wall_s']:.2f} s | {b['sum_run_s']:.2f} s | "
+            f"{b['tasks']} ({b['runs_per_task_max']}) | **{b['overhead_per_run_ms']:.2f} ms** "
+            f"| {sp['in_task_outside_runs']:.2f} ms | {sp['idle_before_first_task']:.2f} ms | "
+            f"{sp['idle_between_tasks']:.2f} ms | {sp['idle_after_last_task']:.2f} ms | "
+            f"{b['steady_overhead_per_run_ms']:.2f} ms |"
+        )
+    lines += ["", "On the client, per run:", ""]
+    for name, what in DASK_BATCHES.items():
+        b = d["batches"].get(name)
+        if b is None:
+            continue
+        pl = b["payload"]
+        first = "—" if b["first_result_s"] is None else f"{b['first_result_s']:.2f} s"
+        tail = "—" if b["tail_s"] is None else f"{b['tail_s']:.2f} s"
+        lines.append(
+            f"* {what}: building the run {b['client_build_us_per_run']:.0f} us, handling its "
+            f"result (sink append and progress) {b['client_handling_us_per_run']:.0f} us, "
+            f"pickling its share of a {pl['full_task_runs']}-run task "
+            f"{1e6 * pl['pickle_s_per_run']:.0f} us; a task carries "
+            f"{pl['task_bytes_one_run']} bytes for one run, {pl['task_bytes_per_run_full']:.0f} "
+            f"a run in a full task, and returns {pl['result_bytes_per_run']} bytes for one run "
+            f"({pl['result_bytes_per_run_full']:.0f} a run in a full one); first result after "
+            f"{first}, tail (from the last run taken to the end) {tail}."
+        )
+    lines += [""] + [f"* {text}" for text in d.get("notes", [])]
+    return lines
 
 
 def main() -> int:
@@ -351,7 +606,15 @@ def main() -> int:
     parser.add_argument("--sizes", default="10000,100000,1000000")
     parser.add_argument("--before", help="git revision whose stats.py is 'stats_before'")
     parser.add_argument("--cases", default=",".join(CASES))
-    parser.add_argument("--dask", action="store_true", help="also the 4-worker Dask batch")
+    parser.add_argument(
+        "--dask", action="store_true", help="also the Dask batches (into scale-dask.json)"
+    )
+    parser.add_argument(
+        "--dask-before", help="git revision whose executor is 'trivial_before' (with --dask)"
+    )
+    parser.add_argument(
+        "--dask-no-harness", action="store_true", help="the trivial Dask batches only"
+    )
     parser.add_argument(
         "--reader-max",
         type=int,
@@ -371,8 +634,9 @@ def main() -> int:
     if not wanted:  # the Dask case alone (or nothing: the tables again), into the last report
         report = json.loads((RESULTS / "scale.json").read_text(encoding="utf-8"))
         if args.dask:
-            report["dask_load_before"] = ", ".join(f"{x:.2f}" for x in os.getloadavg())
-            report["dask"] = dask_case(2000)
+            _dask_main(args)
+        for key in ("dask", "dask_load_before"):  # superseded by scale-dask.json
+            report.pop(key, None)
         report["notes"], report["verdicts"], report["not_yet"] = _verdicts(report)
         _write(report)
         return 0
@@ -416,12 +680,41 @@ def main() -> int:
         },
     }
     if args.dask:
-        report["dask"] = dask_case(2000)
+        _dask_main(args)
     report["load_after"] = ", ".join(f"{x:.2f}" for x in os.getloadavg())
     report["reader_max"] = args.reader_max
     report["notes"], report["verdicts"], report["not_yet"] = _verdicts(report)
     _write(report)
     return 0
+
+
+def _dask_main(args: argparse.Namespace) -> None:
+    """Run :func:`dask_case` and write ``scale-dask.json``."""
+    command = ".venv/bin/python benchmarks/bench_scale.py --cases '' --dask"
+    if args.dask_before:
+        command += f" --dask-before {args.dask_before}"
+    if args.dask_no_harness:
+        command += " --dask-no-harness"
+    batches = dask_case(DASK_RUNS, harness=not args.dask_no_harness, before=args.dask_before)
+    report = {
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python "
+        f"{platform.python_version()}",
+        "command": command,
+        "runs": DASK_RUNS,
+        "workers": DASK_WORKERS,
+        "batches": batches,
+        "notes": [
+            f"On {os.cpu_count()} cores the {DASK_WORKERS} workers, the scheduler and the "
+            "client share the CPU with each other and with other processes (the load "
+            "averages above): time a worker waits for a core while a task starts or ends "
+            "counts as overhead, so these are upper bounds on the scheduler's own cost.",
+            "A run's own time (`wall_s`) is measured inside the task around the run "
+            "function, so the harness runs' time includes the runner's import and the "
+            "compiled kernels' loading on each worker's first run.",
+        ],
+    }
+    RESULTS.mkdir(exist_ok=True)
+    DASK_JSON.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
 
 
 def _write(report: dict[str, Any]) -> None:
@@ -512,15 +805,19 @@ def _verdicts(report: dict[str, Any]) -> tuple[dict[str, str], list[dict[str, st
             0.05,
             None,
         )
-    if "dask" in report:
-        d = report["dask"]
-        verdicts.append(
-            {
-                "target": "Dask overhead per run <= 2 ms",
-                "measured": f"{d['overhead_per_run_ms']:.2f} ms",
-                "met": "yes" if d["overhead_per_run_ms"] <= 2.0 else "no",
-            }
-        )
+    dask = _dask_report()
+    for name in ("trivial_warm", "harness"):
+        b = None if dask is None else dask["batches"].get(name)
+        if b is not None:
+            what = DASK_BATCHES[name]
+            verdicts.append(
+                {
+                    "target": f"Dask overhead per run <= 2 ms ({what})",
+                    "measured": f"{b['overhead_per_run_ms']:.2f} ms (steady "
+                    f"{b['steady_overhead_per_run_ms']:.2f} ms)",
+                    "met": "yes" if b["overhead_per_run_ms"] <= 2.0 else "no",
+                }
+            )
     not_yet = [
         "The dashboard at scale (page size and build time): not aggregated for scale yet "
         "(it still embeds every run's row); not measured here.",

@@ -54,6 +54,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import importlib
+import math
 import multiprocessing
 import multiprocessing.connection
 import os
@@ -616,6 +617,69 @@ def _collect(
 # --------------------------------------------------------------------------- Dask
 
 
+#: a Dask task's target duration in seconds: runs are grouped so that a task takes about
+#: this long (measured: a task costs the client and the scheduler a few milliseconds, so a
+#: run of a millisecond alone in a task is mostly overhead); short enough that a stop and
+#: the batch's end wait for little more than one task per worker
+DASK_TASK_S = 0.5
+#: at most this many runs in one Dask task: bounds a task's payload and result, and the
+#: runs the client holds (the window of tasks times this)
+DASK_MAX_CHUNK = 64
+
+
+def execute_runs(
+    runs: list[tuple[int, RunSpec]],
+    traces: TracePolicy,
+    run_fn: RunFnRef | None,
+    time_limit_s: float | None,
+) -> list[RunRecord]:
+    """:func:`execute_run` for each ``(scenario_index, RunSpec)`` in turn: one Dask task."""
+    return [execute_run(rs, index, traces, run_fn, time_limit_s) for index, rs in runs]
+
+
+class _ChunkSizer:
+    """How many runs the next Dask task gets.
+
+    ``task_s / mean run time`` so a task takes about ``task_s`` (the mean of the
+    runs finished so far; one run per task until a first run has finished, since
+    nothing is known of their length), at most ``max_chunk``, and, when the number
+    of runs left to submit is known, at most ``ceil(left / (2 * slots))``: the tasks
+    shrink as the batch ends (guided self-scheduling), so the last tasks are short
+    and the workers finish close together.
+    """
+
+    def __init__(self, slots: int, left: int | None, task_s: float, max_chunk: int) -> None:
+        if task_s <= 0:
+            raise ValueError(f"task_s: must be positive, got {task_s}")
+        if max_chunk < 1:
+            raise ValueError(f"max_chunk: must be at least 1, got {max_chunk}")
+        self.slots = max(1, slots)
+        self.left = left
+        self.task_s = task_s
+        self.max_chunk = max_chunk
+        self._runs = 0
+        self._run_s = 0.0
+
+    def finished(self, row: dict[str, Any]) -> None:
+        wall = row.get("wall_s")
+        if wall is not None and math.isfinite(wall) and wall >= 0:
+            self._runs += 1
+            self._run_s += float(wall)
+
+    def submitted(self, n: int) -> None:
+        if self.left is not None:
+            self.left = max(0, self.left - n)
+
+    def size(self) -> int:
+        if not self._runs:
+            return 1
+        mean = self._run_s / self._runs
+        size = self.max_chunk if mean <= 0 else min(self.max_chunk, int(self.task_s / mean))
+        if self.left is not None:
+            size = min(size, -(-self.left // (2 * self.slots)))
+        return max(1, size)
+
+
 def _run_dask(
     todo: Iterator[tuple[int, RunSpec]],
     address: str,
@@ -623,52 +687,95 @@ def _run_dask(
     run_fn: RunFnRef | None,
     on_record: Callable[[RunRecord], None],
     should_stop: Callable[[], bool] | None,
+    *,
+    n_todo: int | None = None,
+    task_s: float = DASK_TASK_S,
+    max_chunk: int = DASK_MAX_CHUNK,
 ) -> bool:
+    """Run ``todo`` on the Dask cluster at ``address``; true when ``should_stop`` ended it.
+
+    Runs go in tasks of :func:`execute_runs` sized by :class:`_ChunkSizer`; at most
+    ``2 x`` the cluster's threads tasks are in flight, so the client holds at most
+    that many times ``max_chunk`` runs, whatever the batch's size. Results are
+    gathered with the futures (``as_completed(with_results=True)``) and handled a
+    batch of finished tasks at a time. A task that failed as a whole (a worker
+    died: ``KilledWorker``) is tried again one run per task, so only the run that
+    fails on its own becomes an error row, never the runs it shared a task with.
+    """
     from distributed import Client, as_completed
 
     pending = _Pending(todo)  # built as submitted: O(window) runs are held
+    alone: deque[tuple[int, RunSpec]] = deque()  # runs of a failed task, one per task now
     stopped = False
     with Client(address, set_as_default=False) as client:
-        window = 2 * max(1, sum(client.nthreads().values()))
-        owners: dict[str, tuple[int, RunSpec]] = {}
+        slots = max(1, sum(client.nthreads().values()))
+        window = 2 * slots
+        sizer = _ChunkSizer(slots, n_todo, task_s, max_chunk)
+        owners: dict[str, list[tuple[int, RunSpec]]] = {}
 
         def submit() -> Any:
-            index, rs = pending.pop()
+            if alone:
+                chunk = [alone.popleft()]
+            else:
+                size = sizer.size()
+                chunk = [pending.pop()]
+                while len(chunk) < size and pending:
+                    chunk.append(pending.pop())
+                sizer.submitted(len(chunk))
+            first_id = chunk[0][1].run_id
             fut = client.submit(
-                execute_run,
-                rs,
-                index,
+                execute_runs,
+                chunk,
                 spec.traces,
                 run_fn,
                 spec.time_limit_s,
-                key=f"espp-run-{rs.run_id}-{uuid.uuid4().hex[:12]}",
+                key=f"espp-runs-{first_id}-{len(chunk)}-{uuid.uuid4().hex[:12]}",
                 pure=False,
             )
-            owners[fut.key] = (index, rs)
+            owners[fut.key] = chunk
             return fut
 
-        first: list[Any] = []
-        while pending and len(first) < window:
+        def more() -> bool:
+            """Whether another task may be submitted (polls ``should_stop`` once); the
+            runs of a failed task were submitted before any stop and are always tried."""
+            nonlocal stopped
+            if alone:
+                return True
+            if stopped or not pending:
+                return False
             if should_stop is not None and should_stop():
                 stopped = True
-                break
+                return False
+            return True
+
+        first: list[Any] = []
+        while len(first) < window and more():
             first.append(submit())
-        queue = as_completed(first, loop=client.loop)
-        for fut in queue:
-            index, rs = owners.pop(fut.key)
-            try:
-                record = fut.result()
-            except Exception as exc:
-                row = error_row(rs, f"the Dask task failed: {type(exc).__name__}: {exc}")
-                row["scenario_index"] = index
-                record = RunRecord(row=row)
-            fut.release()
-            on_record(record)
-            if pending and not stopped:
-                if should_stop is not None and should_stop():
-                    stopped = True
+        queue = as_completed(first, loop=client.loop, with_results=True, raise_errors=False)
+        in_flight = len(first)
+        for batch in queue.batches():
+            for fut, result in batch:
+                chunk = owners.pop(fut.key)
+                in_flight -= 1
+                failed = fut.status != "finished"
+                fut.release()
+                if failed and len(chunk) > 1:
+                    alone.extend(chunk)  # which run failed is not known: each alone
+                    continue
+                if failed:
+                    exc = result[1] if isinstance(result, tuple) else result
+                    index, rs = chunk[0]
+                    row = error_row(rs, f"the Dask task failed: {type(exc).__name__}: {exc}")
+                    row["scenario_index"] = index
+                    records = [RunRecord(row=row)]
                 else:
-                    queue.add(submit())
+                    records = result
+                for record in records:
+                    sizer.finished(record.row)
+                    on_record(record)
+            while in_flight < window and more():
+                queue.add(submit())
+                in_flight += 1
     return stopped
 
 
@@ -771,7 +878,9 @@ def run_batch(
         stopped = False
         if n_todo:
             if scheduler:
-                stopped = _run_dask(todo, scheduler, spec, run_fn, on_record, should_stop)
+                stopped = _run_dask(
+                    todo, scheduler, spec, run_fn, on_record, should_stop, n_todo=n_todo
+                )
             else:
                 n = workers if workers is not None else default_workers()
                 stopped = _run_local(todo, n_todo, n, spec, run_fn, on_record, should_stop)

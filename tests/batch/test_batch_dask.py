@@ -86,17 +86,21 @@ def test_dask_task_errors_are_rows(tmp_path, cluster):
     assert out.failed == 1 and rows["s00000-cpf_cs"]["error"] == "RuntimeError: solver exploded"
 
 
+def _window_spec(n):
+    return BatchSpec(
+        name="dask-window",
+        planners=["cpf_cs", "espp_apf"],
+        sampling={"method": "sobol", "n": n},
+        scenario={"ego_speed_mps": {"dist": "uniform", "low": 20, "high": 35}},
+        traces="none",
+    )
+
+
 def test_the_dask_client_holds_a_window_of_runs_not_the_batch(cluster):
     from espp_traffic.batch.executor import _run_dask
     from espp_traffic.batch.sampling import BatchRuns
 
-    spec = BatchSpec(
-        name="dask-window",
-        planners=["cpf_cs", "espp_apf"],
-        sampling={"method": "sobol", "n": 20},
-        scenario={"ego_speed_mps": {"dist": "uniform", "low": 20, "high": 35}},
-        traces="none",
-    )
+    spec = _window_spec(40)
     pulled = 0
 
     def stream():
@@ -112,7 +116,122 @@ def test_the_dask_client_holds_a_window_of_runs_not_the_batch(cluster):
         done.append(record.row["run_id"])
         held.append(pulled - len(done))
 
-    _run_dask(stream(), cluster.scheduler_address, spec, fake_run, on_record, None)
+    # tasks of up to 3 runs (fake runs are fast: every task after the first is full)
+    _run_dask(stream(), cluster.scheduler_address, spec, fake_run, on_record, None, max_chunk=3)
     assert sorted(done) == sorted(rs.run_id for _, rs in BatchRuns(spec))
-    window = 2 * 2  # twice the cluster's threads
-    assert max(held) <= window  # built as submitted, never the 40 runs at once
+    window = 2 * 2  # tasks in flight: twice the cluster's threads
+    # built as submitted: at most the window's tasks of 3 runs (and the one run
+    # looked ahead at), never the 80 runs at once
+    assert max(held) <= window * 3 + 1
+
+
+def test_runs_grouped_in_tasks_give_the_rows_of_one_run_at_a_time(tmp_path, cluster):
+    """Tasks of many runs (the chunk sizes of a fast run function) leave every row as
+    the run computed alone in this process; only the order of the rows may differ."""
+    from espp_traffic.batch.executor import execute_run
+    from espp_traffic.batch.sampling import BatchRuns
+    from espp_traffic.batch.sink import format_row
+    from espp_traffic.schema import WALL_CLOCK_COLUMNS
+
+    spec = _window_spec(100)
+    sizes = []
+
+    def stream():
+        yield from BatchRuns(spec)
+
+    records = []
+    real_submit = distributed.Client.submit
+
+    def spy(self, fn, runs, *args, **kwargs):
+        sizes.append(len(runs))
+        return real_submit(self, fn, runs, *args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(distributed.Client, "submit", spy)
+        from espp_traffic.batch.executor import _run_dask
+
+        _run_dask(
+            stream(), cluster.scheduler_address, spec, fake_run, records.append, None, n_todo=200
+        )
+    skip = set(WALL_CLOCK_COLUMNS)
+
+    def comparable(row):
+        return {k: v for k, v in format_row(row).items() if k not in skip}
+
+    got = {r.row["run_id"]: comparable(r.row) for r in records}
+    want = {
+        rs.run_id: comparable(execute_run(rs, i, "none", fake_run, None).row)
+        for i, rs in BatchRuns(spec)
+    }
+    assert len(records) == 200 and got == want
+    assert sum(sizes) == 200 and max(sizes) > 1  # grouped, and every run sent once
+    assert sizes[:4] == [1, 1, 1, 1]  # nothing is known of a run's length before the first
+    assert sizes[-1] == 1  # the tasks shrink as the batch ends
+
+
+def test_chunk_sizes_follow_the_run_time_and_shrink_at_the_end():
+    from espp_traffic.batch.executor import _ChunkSizer
+
+    sizer = _ChunkSizer(slots=4, left=1000, task_s=0.5, max_chunk=64)
+    assert sizer.size() == 1  # no run finished yet
+    for _ in range(10):
+        sizer.finished({"wall_s": 0.1})
+    assert sizer.size() == 5  # 0.5 s / 0.1 s a run
+    sizer.finished({"wall_s": None})  # no time: not counted
+    assert sizer.size() == 5
+    fast = _ChunkSizer(slots=4, left=1000, task_s=0.5, max_chunk=64)
+    fast.finished({"wall_s": 0.0})
+    assert fast.size() == 64  # capped
+    fast.submitted(1000 - 20)
+    assert fast.size() == 3  # ceil(20 / (2 * 4)): guided by the runs left
+    fast.submitted(20)
+    assert fast.size() == 1
+    slow = _ChunkSizer(slots=4, left=None, task_s=0.5, max_chunk=64)
+    slow.finished({"wall_s": 30.0})
+    assert slow.size() == 1  # a run longer than a task: one a task
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"), [({"task_s": 0.0}, "task_s"), ({"max_chunk": 0}, "max_chunk")]
+)
+def test_chunk_sizer_refuses_bad_settings(kwargs, field):
+    from espp_traffic.batch.executor import _ChunkSizer
+
+    settings = {"slots": 2, "left": 10, "task_s": 0.5, "max_chunk": 8} | kwargs
+    with pytest.raises(ValueError, match=f"^{field}: must be"):
+        _ChunkSizer(**settings)
+
+
+def test_a_task_that_killed_its_worker_is_tried_again_run_by_run(tmp_path, cluster):
+    """A worker killed during a task of several runs: its runs are tried again one a
+    task, so only the run that kills its worker becomes an error row."""
+    import batch_fakes
+
+    from espp_traffic.batch.executor import _run_dask
+    from espp_traffic.batch.sampling import BatchRuns
+
+    # scenarios 0 and 1, four planners: s00001-espp_apf (exits its process) is the 8th
+    # run, in the first task of several runs (the first 4 tasks are single runs)
+    spec = BatchSpec(
+        name="dask-dying",
+        planners=["cpf_cs", "apf_fb", "apf_no_lr", "espp_apf"],
+        scenario={"ego_speed_mps": [20, 25]},
+        traces="none",
+    )
+    records = []
+    _run_dask(
+        iter(BatchRuns(spec)),
+        cluster.scheduler_address,
+        spec,
+        batch_fakes.dying_run,
+        records.append,
+        None,
+        task_s=1e3,
+        max_chunk=4,
+    )
+    rows = {r.row["run_id"]: r.row for r in records}
+    assert len(records) == len(rows) == 8
+    bad = rows.pop("s00001-espp_apf")
+    assert bad["status"] == "error" and "KilledWorker" in bad["error"]
+    assert bad["scenario_index"] == 1
+    assert {r["status"] for r in rows.values()} == {"ok"}
