@@ -29,7 +29,9 @@ Cases
 
 Usage: ``.venv/bin/python benchmarks/bench_scale.py [--sizes 10000,100000,1000000]
 [--before c711532] [--dask]`` writes ``benchmarks/results/scale.json`` and
-``scale.md``.
+``scale.md``. ``--dask`` (``--cases ''`` for it alone) runs the Dask batches of
+:func:`dask_case` into ``scale-dask.json``; ``scale.md``'s Dask section and its
+Dask verdicts are rendered from that file whenever the tables are written.
 """
 
 from __future__ import annotations

@@ -34,19 +34,26 @@ Local (the default)
     in the script) and a ``run_fn`` given as a callable.
 
 Dask (``scheduler="tcp://host:port"``)
-    The same runs go to a ``distributed.Client`` as tasks calling the same
-    :func:`execute_run`; results are written as they complete. A process-wide
-    lock keeps one run per worker process even with several worker threads.
-    Dask reschedules tasks of a worker that died and, after its
-    ``allowed-failures``, raises ``KilledWorker``: that run becomes an error
-    row. The time limit is applied when the run returns (a run that took
-    longer is recorded as an error), since Dask cannot stop a running task.
+    The same runs go to a ``distributed.Client`` as tasks of
+    :func:`execute_runs`, each calling the same :func:`execute_run` for a group
+    of consecutive runs: about :data:`DASK_TASK_S` seconds of runs by the mean
+    run time so far (one run a task until a run has finished; at most
+    :data:`DASK_MAX_CHUNK`), the groups shrinking as the batch ends so the
+    workers finish together. At most twice the cluster's threads tasks are in
+    flight, so the client holds O(window) runs; results come back with their
+    futures and are written as they complete. A process-wide lock keeps one run
+    per worker process even with several worker threads. Dask reschedules tasks
+    of a worker that died and, after its ``allowed-failures``, raises
+    ``KilledWorker``: the runs of such a task are tried again one a task, and a
+    run whose own task fails so becomes an error row. The time limit is applied
+    when the run returns (a run that took longer is recorded as an error), since
+    Dask cannot stop a running task.
 
-Both paths poll ``should_stop()`` before submitting each run (when it returns
-true nothing more is submitted and the runs in flight finish and are kept) and
-call ``progress(Progress)`` after each finished run. Rows are appended to
-``runs.csv`` in completion order, so which run finishes first never changes a
-row, only its position.
+Both paths poll ``should_stop()`` before submitting each run (local) or task
+(Dask) (when it returns true nothing more is submitted and the runs in flight
+finish and are kept) and call ``progress(Progress)`` after each finished run.
+Rows are appended to ``runs.csv`` in completion order, so which run finishes
+first, or which runs share a task, never changes a row, only its position.
 """
 
 from __future__ import annotations
@@ -618,10 +625,12 @@ def _collect(
 
 
 #: a Dask task's target duration in seconds: runs are grouped so that a task takes about
-#: this long (measured: a task costs the client and the scheduler a few milliseconds, so a
-#: run of a millisecond alone in a task is mostly overhead); short enough that a stop and
-#: the batch's end wait for little more than one task per worker
-DASK_TASK_S = 0.5
+#: this long. A task costs the client, the scheduler and its worker some milliseconds of
+#: their own (measured by ``benchmarks/bench_scale.py --dask``: 4 to 13 ms a task on 2
+#: shared cores), so a run of a millisecond alone in a task is mostly overhead; at 2 s
+#: that cost is below 1 % of the task, and a stop waits for at most two tasks a worker
+#: (the batch's end does not: the tasks shrink as it ends, see ``_ChunkSizer``)
+DASK_TASK_S = 2.0
 #: at most this many runs in one Dask task: bounds a task's payload and result, and the
 #: runs the client holds (the window of tasks times this)
 DASK_MAX_CHUNK = 64
