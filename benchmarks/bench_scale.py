@@ -374,12 +374,12 @@ def _dask_batch(address: str, client: Any, spec: Any, run_fn: str, runner: Any) 
                 progress=lambda _: stamps.append(time.perf_counter()),
             )
             wall = time.perf_counter() - t0
+            w1 = time.time()  # the workers' clock: the split uses it alone
         rows = read_rows(out)
         handling_s = _client_handling_s(out, rows)
         payload = _payload(spec, run_fn, rows)
     finally:
         shutil.rmtree(out, ignore_errors=True)
-    w1 = w0 + wall
     n = max(outcome.done, 1)
     sum_run = sum(float(r["wall_s"]) for r in rows)
     by_worker: dict[str, list[tuple[float, float]]] = {}
@@ -389,14 +389,16 @@ def _dask_batch(address: str, client: Any, spec: Any, run_fn: str, runner: Any) 
             if ss["action"] == "compute":
                 by_worker.setdefault(rec["worker"], []).append((ss["start"], ss["stop"]))
         sizes.append(int(str(rec["key"]).split("-")[-2]) if "espp-runs-" in str(rec["key"]) else 1)
-    compute = before = between = after = 0.0
+    compute = before = between = after = overlap = 0.0
     for spans in by_worker.values():
         spans.sort()
         compute += sum(b - a for a, b in spans)
         before += max(0.0, spans[0][0] - w0)
         between += sum(max(0.0, c - b) for (_, b), (c, _) in itertools.pairwise(spans))
+        overlap += sum(max(0.0, b - c) for (_, b), (c, _) in itertools.pairwise(spans))
         after += max(0.0, w1 - spans[-1][1])
-    before += wall * (DASK_WORKERS - len(by_worker))  # a worker that never got a task
+    # a worker that never got a task; a worker restarted after a death is a new address
+    before += (w1 - w0) * (DASK_WORKERS - len(by_worker))
     ms = 1e3 / n
     return {
         "runs": outcome.done,
@@ -415,6 +417,9 @@ def _dask_batch(address: str, client: Any, spec: Any, run_fn: str, runner: Any) 
             "idle_after_last_task": after * ms,
         },
         "steady_overhead_per_run_ms": (compute - sum_run + between) * ms,
+        "workers_seen": len(by_worker),
+        "overlap_per_run_ms": overlap * ms,  # compute spans of one worker that overlap
+        "wall_by_workers_clock_s": w1 - w0,
         "first_result_s": stamps[0] - t0 if stamps else None,
         "tail_s": wall - (runs.last_taken - t0) if runs.last_taken is not None else None,
         "client_build_us_per_run": 1e6 * runs.build_s / n,
@@ -561,25 +566,31 @@ def _dask_lines() -> list[str]:
         "exactly, from the scheduler's task stream, into the tasks' time outside the runs "
         "and each worker's idle time before its first task (the client's connection, the "
         "workers' first imports), between tasks (round trips the window of tasks in "
-        "flight did not hide) and after its last task (the tail). Steady = outside the "
-        "runs + between tasks. The trivial run function returns at once, so its batches "
-        "measure the executor and the scheduler alone.",
+        "flight did not hide) and after its last task (the tail); the residual is what "
+        "that split leaves (the wall measured on the client's clock against the workers' "
+        "clock, overlapping spans). Steady = outside the runs + between tasks. The "
+        "trivial run function returns at once, so its batches measure the executor and "
+        "the scheduler alone. The runs' own time is the rows' `wall_s`: a harness run's "
+        "is timed by the runner, so its import on a worker's first run and the closing "
+        "of its world fall outside it.",
         "",
         "| batch | load before | wall | runs' time | tasks (most runs in one) | overhead "
-        "per run | outside runs | before first | between | after last (tail) | steady |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "per run | outside runs | before first | between | after last (tail) | residual | "
+        "steady |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, what in DASK_BATCHES.items():
         b = d["batches"].get(name)
         if b is None:
             continue
         sp = b["split_per_run_ms"]
+        residual = b["overhead_per_run_ms"] - sum(sp.values())
         lines.append(
             f"| {what} | {b['load_before']} | {b['wall_s']:.2f} s | {b['sum_run_s']:.2f} s | "
             f"{b['tasks']} ({b['runs_per_task_max']}) | **{b['overhead_per_run_ms']:.2f} ms** "
             f"| {sp['in_task_outside_runs']:.2f} ms | {sp['idle_before_first_task']:.2f} ms | "
             f"{sp['idle_between_tasks']:.2f} ms | {sp['idle_after_last_task']:.2f} ms | "
-            f"{b['steady_overhead_per_run_ms']:.2f} ms |"
+            f"{residual:.2f} ms | {b['steady_overhead_per_run_ms']:.2f} ms |"
         )
     lines += ["", "On the client, per run:", ""]
     for name, what in DASK_BATCHES.items():

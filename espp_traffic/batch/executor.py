@@ -39,8 +39,8 @@ Dask (``scheduler="tcp://host:port"``)
     of consecutive runs: about :data:`DASK_TASK_S` seconds of runs by the mean
     run time so far (one run a task until a run has finished; at most
     :data:`DASK_MAX_CHUNK`), the groups shrinking as the batch ends so the
-    workers finish together. At most twice the cluster's threads tasks are in
-    flight, so the client holds O(window) runs; results come back with their
+    workers finish together. At most three times the cluster's threads tasks
+    are in flight, so the client holds O(window) runs; results come back with their
     futures and are written as they complete. A process-wide lock keeps one run
     per worker process even with several worker threads. Dask reschedules tasks
     of a worker that died and, after its ``allowed-failures``, raises
@@ -704,7 +704,7 @@ def _run_dask(
     """Run ``todo`` on the Dask cluster at ``address``; true when ``should_stop`` ended it.
 
     Runs go in tasks of :func:`execute_runs` sized by :class:`_ChunkSizer`; at most
-    ``2 x`` the cluster's threads tasks are in flight, so the client holds at most
+    ``3 x`` the cluster's threads tasks are in flight, so the client holds at most
     that many times ``max_chunk`` runs, whatever the batch's size. Results are
     gathered with the futures (``as_completed(with_results=True)``) and handled a
     batch of finished tasks at a time. A task that failed as a whole (a worker
@@ -718,7 +718,10 @@ def _run_dask(
     stopped = False
     with Client(address, set_as_default=False) as client:
         slots = max(1, sum(client.nthreads().values()))
-        window = 2 * slots
+        # the workers hold about one task a thread more than they run (the scheduler's
+        # worker-saturation); the window's third share waits on the scheduler, which
+        # hands a worker its next task as it frees up, without waiting for this client
+        window = 3 * slots
         sizer = _ChunkSizer(slots, n_todo, task_s, max_chunk)
         owners: dict[str, list[tuple[int, RunSpec]]] = {}
 

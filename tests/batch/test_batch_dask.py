@@ -119,7 +119,7 @@ def test_the_dask_client_holds_a_window_of_runs_not_the_batch(cluster):
     # tasks of up to 3 runs (fake runs are fast: every task after the first is full)
     _run_dask(stream(), cluster.scheduler_address, spec, fake_run, on_record, None, max_chunk=3)
     assert sorted(done) == sorted(rs.run_id for _, rs in BatchRuns(spec))
-    window = 2 * 2  # tasks in flight: twice the cluster's threads
+    window = 3 * 2  # tasks in flight: three times the cluster's threads
     # built as submitted: at most the window's tasks of 3 runs (and the one run
     # looked ahead at), never the 80 runs at once
     assert max(held) <= window * 3 + 1
@@ -165,7 +165,7 @@ def test_runs_grouped_in_tasks_give_the_rows_of_one_run_at_a_time(tmp_path, clus
     }
     assert len(records) == 200 and got == want
     assert sum(sizes) == 200 and max(sizes) > 1  # grouped, and every run sent once
-    assert sizes[:4] == [1, 1, 1, 1]  # nothing is known of a run's length before the first
+    assert sizes[:6] == [1] * 6  # the first window: nothing known of a run's length
     assert sizes[-1] == 1  # the tasks shrink as the batch ends
 
 
@@ -211,7 +211,8 @@ def test_a_task_that_killed_its_worker_is_tried_again_run_by_run(tmp_path, clust
     from espp_traffic.batch.sampling import BatchRuns
 
     # scenarios 0 and 1, four planners: s00001-espp_apf (exits its process) is the 8th
-    # run, in the first task of several runs (the first 4 tasks are single runs)
+    # run, in the first task of several runs (runs 7 and 8: the first window's 6 tasks
+    # are single runs)
     spec = BatchSpec(
         name="dask-dying",
         planners=["cpf_cs", "apf_fb", "apf_no_lr", "espp_apf"],
