@@ -550,6 +550,22 @@ DASK_BATCHES = {
 }
 
 
+#: what the Dask figures are, below the section's tables
+DASK_NOTES = (
+    "On 2 cores the workers, the scheduler and the client share the CPU with each other "
+    "and with other processes (the load averages above): time a worker waits for a core "
+    "while a task starts or ends counts as overhead, so these are upper bounds on the "
+    "scheduler's own cost.",
+    "A harness run's `wall_s` is the runner's own clock (`espp_traffic.runner.run_one`): "
+    "the runner's import on each worker's first run and the closing of each run's world "
+    "are outside it, and counted in 'outside runs'; the compiled kernels' loading (or "
+    "compiling, when numba's cache is empty) on a worker's first run is inside it.",
+    "The trivial batches are bound by the client on 2 cores: per run it builds the run, "
+    "pickles it, unpickles its result and appends its row (the figures above), while the "
+    "scheduler shares its process (a LocalCluster).",
+)
+
+
 def _dask_lines() -> list[str]:
     """The Dask section of ``scale.md``, from ``scale-dask.json``."""
     d = _dask_report()
@@ -610,7 +626,7 @@ def _dask_lines() -> list[str]:
             f"({pl['result_bytes_per_run_full']:.0f} a run in a full one); first result after "
             f"{first}, tail (from the last run taken to the end) {tail}."
         )
-    lines += [""] + [f"* {text}" for text in d.get("notes", [])]
+    lines += [""] + [f"* {text}" for text in DASK_NOTES]
     return lines
 
 
@@ -716,15 +732,6 @@ def _dask_main(args: argparse.Namespace) -> None:
         "runs": DASK_RUNS,
         "workers": DASK_WORKERS,
         "batches": batches,
-        "notes": [
-            f"On {os.cpu_count()} cores the {DASK_WORKERS} workers, the scheduler and the "
-            "client share the CPU with each other and with other processes (the load "
-            "averages above): time a worker waits for a core while a task starts or ends "
-            "counts as overhead, so these are upper bounds on the scheduler's own cost.",
-            "A run's own time (`wall_s`) is measured inside the task around the run "
-            "function, so the harness runs' time includes the runner's import and the "
-            "compiled kernels' loading on each worker's first run.",
-        ],
     }
     RESULTS.mkdir(exist_ok=True)
     DASK_JSON.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
@@ -819,18 +826,34 @@ def _verdicts(report: dict[str, Any]) -> tuple[dict[str, str], list[dict[str, st
             None,
         )
     dask = _dask_report()
+    batches = {} if dask is None else dask["batches"]
     for name in ("trivial_warm", "harness"):
-        b = None if dask is None else dask["batches"].get(name)
+        b = batches.get(name)
         if b is not None:
-            what = DASK_BATCHES[name]
+            sp = b["split_per_run_ms"]
+            idle = sp["idle_before_first_task"] + sp["idle_between_tasks"]
+            idle += sp["idle_after_last_task"]
             verdicts.append(
                 {
-                    "target": f"Dask overhead per run <= 2 ms ({what})",
-                    "measured": f"{b['overhead_per_run_ms']:.2f} ms (steady "
-                    f"{b['steady_overhead_per_run_ms']:.2f} ms)",
+                    "target": f"Dask overhead per run <= 2 ms ({DASK_BATCHES[name]})",
+                    "measured": f"{b['overhead_per_run_ms']:.2f} ms: {idle:.2f} ms of it the "
+                    "workers idle (before their first task, between tasks, the tail), "
+                    f"{sp['in_task_outside_runs']:.2f} ms in the tasks outside the runs' "
+                    "own time",
                     "met": "yes" if b["overhead_per_run_ms"] <= 2.0 else "no",
                 }
             )
+    if "trivial_before" in batches and "trivial_warm" in batches:
+        old, new = batches["trivial_before"], batches["trivial_warm"]
+        verdicts.append(
+            {
+                "target": "Dask overhead per run, the executor this replaced (trivial runs)",
+                "measured": f"{old['overhead_per_run_ms']:.2f} ms before (one run a task, "
+                f"each result fetched alone), {new['overhead_per_run_ms']:.2f} ms now "
+                f"({old['overhead_per_run_ms'] / new['overhead_per_run_ms']:.0f}x)",
+                "met": "—",
+            }
+        )
     not_yet = [
         "The dashboard at scale (page size and build time): not aggregated for scale yet "
         "(it still embeds every run's row); not measured here.",

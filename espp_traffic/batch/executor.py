@@ -625,11 +625,12 @@ def _collect(
 
 
 #: a Dask task's target duration in seconds: runs are grouped so that a task takes about
-#: this long. A task costs the client, the scheduler and its worker some milliseconds of
-#: their own (measured by ``benchmarks/bench_scale.py --dask``: 4 to 13 ms a task on 2
-#: shared cores), so a run of a millisecond alone in a task is mostly overhead; at 2 s
-#: that cost is below 1 % of the task, and a stop waits for at most two tasks a worker
-#: (the batch's end does not: the tasks shrink as it ends, see ``_ChunkSizer``)
+#: this long. A task costs its worker some milliseconds of idle time (the round trip to
+#: the scheduler and the client; measured by ``benchmarks/bench_scale.py --dask`` on 2
+#: shared cores: 4 ms a task with harness runs at a load average of 4, 23 ms at 10), so
+#: a run of a millisecond alone in a task is mostly overhead; at 2 s that cost is about
+#: 1 % of the task, and a stop waits for at most two tasks a worker (the batch's end does
+#: not: the tasks shrink as it ends, see ``_ChunkSizer``)
 DASK_TASK_S = 2.0
 #: at most this many runs in one Dask task: bounds a task's payload and result, and the
 #: runs the client holds (the window of tasks times this)
