@@ -1,12 +1,15 @@
-"""Scale: expansion, resume scan, statistics and run-id lookup at 10,000 to 1,000,000 runs.
+"""Scale: expansion, resume scan, statistics, run lookup and dashboard at 10,000 to 1,000,000
+runs.
 
 The batch is the traffic study's spec (``examples/traffic-study.yaml``: Latin
-hypercube over seven parameters, four planners) with ``sampling.n`` set to a
-quarter of the run count. The rows are synthesised from the committed study's
-``docs/results/traffic-study/runs.csv``: synthetic scenario ``i`` takes the
-rows of committed scenario ``i mod 1000`` with its own run id and scenario
-index. Every case runs in a fresh subprocess, which reports its wall time and
-its peak resident memory (``resource.getrusage(RUSAGE_SELF).ru_maxrss``);
+hypercube over seven parameters, four planners and two reference drivers) with
+``sampling.n`` set to the run count over the six. The rows are synthesised from the
+committed study's ``docs/results/traffic-study/runs.csv``: synthetic scenario ``i``
+takes the rows of committed scenario ``i mod 1000`` with its own run id and scenario
+index, written to ``runs.csv`` in the committed file's format; its columnar store
+(``runs.store/``) is then built from it (case ``store_build``), as a batch's writer
+builds it while the runs arrive. Every case runs in a fresh subprocess, which reports
+its wall time and its peak resident memory (``resource.getrusage(RUSAGE_SELF).ru_maxrss``);
 "peak" is that peak, "above base" the peak less the memory held before the
 clock started (the interpreter, the imports and, for statistics, the input
 rows).
@@ -14,22 +17,33 @@ rows).
 Cases
     * ``expand``: ``BatchRuns(spec)`` and every ``(scenario_index, RunSpec)``
       built in order (what a fresh batch submits), none kept.
-    * ``resume``: a folder holding every run: ``open_results_dir`` (the run ids
-      already there, read by ``sink.read_rows``) and ``BatchRuns.iter_missing``
+    * ``store_build``: :func:`espp_traffic.batch.store.sync_store` on a folder with
+      no store (every line of ``runs.csv`` checked and typed once, as resume checks
+      it, into Parquet and the run index): the one-off cost of a folder written
+      before the store; a batch pays it a few thousand rows at a time as it writes.
+    * ``resume``: a folder holding every run, ``runs.csv`` touched first (its
+      modification time no longer the store's, as after a kill: the store's byte
+      ranges are read again and their CRC-32 compared): ``open_results_dir`` (the
+      run ids already there, from the run index) and ``BatchRuns.iter_missing``
       (nothing left to run).
     * ``stats``: ``RunningStatistics`` fed the rows 50,000 at a time, then both
       tables; the rows are in memory before the clock (a typed frame as
       ``read_runs`` gives it). ``stats_before`` is the same with the
       whole-frame computation this replaced (``--before REV``: the
       ``stats.py`` of that git revision).
-    * ``write_statistics``: the whole command from ``runs.csv`` on disk
-      (including the reader).
-    * ``lookup``: ``BatchRuns(spec).by_id`` of a run id known and unknown,
-      per lookup (best of 200 after one warm-up), and the set-up.
+    * ``write_statistics``: the whole command on the folder (the chunked reader
+      over the store included).
+    * ``lookup``: a run's stored row by id (``sink.find_row``: the run index, then the
+      line at its byte offset) for a known and an unknown id, best of 20 after one
+      warm-up, with ``BatchRuns.by_id``'s own lookup.
+    * ``dashboard``: ``dashboards.build.build_dashboard`` on the folder (time, peak
+      memory, page size).
 
 Usage: ``.venv/bin/python benchmarks/bench_scale.py [--sizes 10000,100000,1000000]
-[--before c711532] [--dask]`` writes ``benchmarks/results/scale.json`` and
-``scale.md``.
+[--cases ...] [--before c711532] [--dask]`` writes ``benchmarks/results/scale.json``
+and ``scale.md``; a case not run this time (``stats_before`` without ``--before``,
+the Dask batch without ``--dask``) keeps its figures from the previous report,
+marked so.
 """
 
 from __future__ import annotations
@@ -54,9 +68,18 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
 STUDY = ROOT / "docs" / "results" / "traffic-study"
-CASES = ("expand", "resume", "stats", "stats_before", "write_statistics", "lookup")
-#: the cases that read runs.csv through sink.read_rows/read_runs (every row in memory)
-READERS = {"resume", "write_statistics"}
+CASES = (
+    "expand",
+    "store_build",
+    "resume",
+    "stats",
+    "stats_before",
+    "write_statistics",
+    "lookup",
+    "dashboard",
+)
+#: the cases that need the synthetic folder on disk
+READERS = {"store_build", "resume", "write_statistics", "lookup", "dashboard"}
 #: the issue's targets at 1,000,000 runs: (seconds, MB); expansion + resume share theirs
 TARGETS = {
     "expand + resume": (10.0, 500.0),
@@ -67,10 +90,11 @@ TARGETS = {
 
 def _spec(n_runs: int) -> Any:
     from espp_traffic.batch import load_spec
+    from espp_traffic.batch.spec import run_planners
 
     spec = load_spec("traffic-study")
     data = json.loads(spec.model_dump_json())
-    data["sampling"] = {"method": "lhs", "n": n_runs // len(spec.planners)}
+    data["sampling"] = {"method": "lhs", "n": n_runs // len(run_planners(spec))}
     return type(spec).model_validate(data)
 
 
@@ -84,8 +108,10 @@ def _peak_mb() -> float:
 
 
 def synthesise(out: Path, n_runs: int) -> None:
-    """A results folder for the scaled spec holding ``n_runs`` rows (see the docstring)."""
+    """A results folder for the scaled spec holding ``n_runs`` rows (see the docstring),
+    without its store (case ``store_build`` builds it)."""
     from espp_traffic.batch.sink import RUNS_CSV, column_types, open_results_dir, runs_columns
+    from espp_traffic.batch.spec import run_planners
 
     spec = _spec(n_runs)
     open_results_dir(out, spec, n_runs)
@@ -104,7 +130,7 @@ def synthesise(out: Path, n_runs: int) -> None:
     with (out / RUNS_CSV).open("w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         w.writerow(header)
-        for i in range(n_runs // len(spec.planners)):
+        for i in range(n_runs // len(run_planners(spec))):
             for row in by_scenario[base[i % len(base)]]:
                 row = list(row)
                 row[ix] = str(i)
@@ -122,7 +148,7 @@ def _frame(n_runs: int) -> Any:
     base = _with_planner_param_columns(read_runs(STUDY))
     rows = np.arange(n_runs)
     frame = base.take(rows % len(base)).reset_index(drop=True)  # one copy, no larger transient
-    per = len(base) // 4
+    per = len(base) // base["planner"].nunique()
     block = rows // len(base)
     frame["scenario_index"] = frame["scenario_index"].to_numpy() + block * per
     pairs = zip(frame["scenario_index"], frame["planner"], strict=True)
@@ -150,16 +176,30 @@ def case(name: str, n_runs: int, folder: Path | None, before: Path | None) -> di
         count = sum(1 for _ in BatchRuns(spec))
         seconds = time.perf_counter() - t0
         assert count == n_runs
+    elif name == "store_build":
+        from espp_traffic.batch.store import sync_store
+
+        assert folder is not None
+        base = _rss_mb()
+        t0 = time.perf_counter()
+        state = sync_store(folder)
+        seconds = time.perf_counter() - t0
+        assert state is not None and state.rows == n_runs
+        extra["parts"] = len(state.parts)
+        extra["store_mb"] = sum(p.stat().st_size for p in (folder / "runs.store").iterdir()) / 1e6
+        extra["csv_mb"] = (folder / "runs.csv").stat().st_size / 1e6
     elif name == "resume":
         from espp_traffic.batch.sink import open_results_dir
 
         assert folder is not None
+        os.utime(folder / "runs.csv")  # as after a kill: the store is checked against the file
         base = _rss_mb()
         t0 = time.perf_counter()
         existing = open_results_dir(folder, spec, n_runs)
         left = sum(1 for _ in BatchRuns(spec).iter_missing(existing))
         seconds = time.perf_counter() - t0
         assert left == 0 and len(existing) == n_runs
+        extra["done_type"] = type(existing).__name__
     elif name in ("stats", "stats_before"):
         import numpy as np
 
@@ -195,23 +235,42 @@ def case(name: str, n_runs: int, folder: Path | None, before: Path | None) -> di
         write_statistics(folder)
         seconds = time.perf_counter() - t0
     elif name == "lookup":
+        from espp_traffic.batch.sink import find_row
+
+        assert folder is not None
         base = _rss_mb()
         t0 = time.perf_counter()
         runs = BatchRuns(spec)
         setup = time.perf_counter() - t0
-        known = f"s{n_runs // 4 - 1:05d}-espp_apf"
-        unknown = f"s{n_runs // 4:05d}-espp_apf"
+        known = f"s{runs.n_scenarios - 1:05d}-espp_apf"
+        unknown = f"s{runs.n_scenarios:05d}-espp_apf"
         times = {}
         for rid in (known, unknown):
-            _ = rid in runs.by_id and runs.by_id[rid]  # warm-up
-            best = math.inf
-            for _ in range(200):
+            best = best_ids = math.inf
+            found = find_row(folder, rid)  # warm-up
+            for _ in range(20):
                 t = time.perf_counter()
-                hit = rid in runs.by_id and runs.by_id[rid]
+                found = find_row(folder, rid)
                 best = min(best, time.perf_counter() - t)
-            times["known" if hit else "unknown"] = best
-        seconds = max(times.values())
-        extra = {"setup_s": setup, "known_s": times["known"], "unknown_s": times["unknown"]}
+                t = time.perf_counter()
+                _ = rid in runs.by_id and runs.by_id[rid]
+                best_ids = min(best_ids, time.perf_counter() - t)
+            key = "known" if found is not None else "unknown"
+            times[key], times[f"{key}_by_id"] = best, best_ids
+        assert set(times) == {"known", "unknown", "known_by_id", "unknown_by_id"}
+        seconds = max(times["known"], times["unknown"])
+        extra = {"setup_s": setup} | {f"{k}_s": v for k, v in times.items()}
+    elif name == "dashboard":
+        from dashboards.build import build_dashboard
+
+        assert folder is not None
+        page = Path(tempfile.mkdtemp(prefix="bench-scale-page-")) / "dashboard.html"
+        base = _rss_mb()
+        t0 = time.perf_counter()
+        build_dashboard(folder, page)
+        seconds = time.perf_counter() - t0
+        extra["page_mb"] = page.stat().st_size / 1e6
+        shutil.rmtree(page.parent, ignore_errors=True)
     else:
         raise ValueError(f"case: unknown case {name!r}; one of {', '.join(CASES)}")
     peak = _peak_mb()
@@ -305,14 +364,18 @@ def _table(report: dict[str, Any]) -> str:
         cells = []
         for n in sizes:
             r = res[name].get(str(n))
-            cells.append(
+            text = (
                 "—"
                 if r is None
                 else f"{_fmt_s(r['seconds'])}, {r['peak_mb']:.0f} MB (+{r['above_base_mb']:.0f})"
             )
+            if r is not None and "page_mb" in r:
+                text += f", page {r['page_mb']:.1f} MB"
+            cells.append(text)
         exp = report["exponents"].get(name)
+        label = f"{name} (previous report)" if name in report.get("carried", []) else name
         lines.append(
-            f"| {name} | "
+            f"| {label} | "
             + " | ".join(cells)
             + f" | {'—' if exp is None else f'{exp:.2f}'} | {notes.get(name, '')} |"
         )
@@ -358,6 +421,12 @@ def main() -> int:
         default=100_000,
         help="run the cases that read runs.csv (resume, write_statistics) up to this size",
     )
+    parser.add_argument(
+        "--dashboard-max",
+        type=int,
+        default=100_000,
+        help="run the dashboard case up to this size (it reads what dashboards/ reads)",
+    )
     parser.add_argument("--case", help=argparse.SUPPRESS)
     parser.add_argument("--n", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--folder", type=Path, help=argparse.SUPPRESS)
@@ -393,9 +462,14 @@ def main() -> int:
     for n in sizes:
         folder = None
         here = [c for c in wanted if c not in READERS or n <= args.reader_max]
+        here = [c for c in here if c != "dashboard" or n <= args.dashboard_max]
         if READERS & set(here):
             folder = Path(tempfile.mkdtemp(prefix=f"bench-scale-{n}-"))
             synthesise(folder, n)
+            if "store_build" not in here:  # the store a batch's writer leaves, untimed
+                from espp_traffic.batch.store import sync_store
+
+                sync_store(folder)
         try:
             for name in here:
                 print(f"{name} at {n:,} ...", file=sys.stderr, flush=True)
@@ -415,13 +489,31 @@ def main() -> int:
             for name, by_n in results.items()
         },
     }
+    previous = _previous_report()
+    for name, by_n in previous.get("cases", {}).items():  # a case not run this time
+        if name in CASES and name not in results:
+            results[name] = by_n
+            report.setdefault("carried", []).append(name)
+            report["exponents"][name] = previous.get("exponents", {}).get(name)
     if args.dask:
         report["dask"] = dask_case(2000)
+    elif "dask" in previous:  # the Dask section as the last --dask run wrote it
+        report["dask"] = previous["dask"]
+        report["dask_load_before"] = previous.get("dask_load_before", previous["load_before"])
     report["load_after"] = ", ".join(f"{x:.2f}" for x in os.getloadavg())
     report["reader_max"] = args.reader_max
+    report["dashboard_max"] = args.dashboard_max
     report["notes"], report["verdicts"], report["not_yet"] = _verdicts(report)
     _write(report)
     return 0
+
+
+def _previous_report() -> dict[str, Any]:
+    path = RESULTS / "scale.json"
+    if not path.is_file():
+        return {}
+    data: dict[str, Any] = json.loads(path.read_text(encoding="utf-8"))
+    return data
 
 
 def _write(report: dict[str, Any]) -> None:
@@ -434,11 +526,13 @@ def _verdicts(report: dict[str, Any]) -> tuple[dict[str, str], list[dict[str, st
     res, big = report["cases"], str(max(report["sizes"]))
     notes = {
         "expand": "with resume: <= 10 s, <= 500 MB",
+        "store_build": "(once for a folder written without a store; a batch's writer spreads it)",
         "resume": "with expand: <= 10 s, <= 500 MB",
         "stats": "<= 20 s, <= 1 GB",
         "stats_before": "(the code this replaced)",
         "write_statistics": "<= 20 s, <= 1 GB (includes the reader)",
         "lookup": "(the slower of a known and an unknown id) unknown id <= 50 ms",
+        "dashboard": "<= 30 s, page <= 20 MB",
     }
     verdicts = []
 
@@ -456,16 +550,13 @@ def _verdicts(report: dict[str, Any]) -> tuple[dict[str, str], list[dict[str, st
             10.0,
             500.0,
         )
+        verdicts[-1]["measured"] += (
+            f" (expansion {_fmt_s(e['seconds'])}, {e['peak_mb']:.0f} MB; resume "
+            f"{_fmt_s(r['seconds'])}, {r['peak_mb']:.0f} MB)"
+        )
     elif big in res.get("expand", {}):
         e = res["expand"][big]
         add("expansion alone (of <= 10 s, <= 500 MB)", e["seconds"], e["peak_mb"], 10.0, 500.0)
-    if big in res.get("expand", {}) and res["expand"][big]["seconds"] > 10.0:
-        per_run_us = 1e6 * res["expand"][big]["seconds"] / int(big)
-        verdicts[-1]["measured"] += (
-            f" ({per_run_us:.0f} us a run: each RunSpec and ScenarioParams is a validated "
-            "pydantic model and each scenario's seed a SeedSequence; memory stays flat, and a "
-            "batch builds its runs as it submits them, spread over the batch)"
-        )
     if big in res.get("stats", {}) and big in res.get("stats_before", {}):
         new_s, old_s = res["stats"][big]["seconds"], res["stats_before"][big]["seconds"]
         verdicts.append(
@@ -483,12 +574,15 @@ def _verdicts(report: dict[str, Any]) -> tuple[dict[str, str], list[dict[str, st
             top = max(by_n, key=int)
             scale = int(big) / int(top)
             r = by_n[top]
+            extra = ""
+            if "page_mb" in r:
+                extra = f" and a {r['page_mb'] * scale:.0f} MB page"
             verdicts.append(
                 {
                     "target": f"{name} at {int(big):,}",
-                    "measured": f"not run: about {r['seconds'] * scale:.0f} s and "
-                    f"{r['above_base_mb'] * scale / 1e3:.1f} GB by linear extrapolation from "
-                    f"{int(top):,} (sink's reader holds every row; too much for a shared machine)",
+                    "measured": f"not run: about {r['seconds'] * scale:.0f} s, "
+                    f"{r['above_base_mb'] * scale / 1e3:.1f} GB{extra} by linear extrapolation "
+                    f"from {int(top):,}",
                     "met": "no",
                 }
             )
@@ -498,7 +592,7 @@ def _verdicts(report: dict[str, Any]) -> tuple[dict[str, str], list[dict[str, st
     if big in res.get("write_statistics", {}):
         s = res["write_statistics"][big]
         add(
-            "write_statistics from runs.csv <= 20 s, <= 1 GB",
+            "write_statistics from the folder <= 20 s, <= 1 GB",
             s["seconds"],
             s["peak_mb"],
             20.0,
@@ -506,11 +600,21 @@ def _verdicts(report: dict[str, Any]) -> tuple[dict[str, str], list[dict[str, st
         )
     if big in res.get("lookup", {}):
         add(
-            "run-id lookup of an unknown id <= 50 ms",
+            "row lookup of an unknown id <= 50 ms",
             res["lookup"][big]["unknown_s"],
             None,
             0.05,
             None,
+        )
+    if big in res.get("dashboard", {}):
+        d = res["dashboard"][big]
+        ok = d["seconds"] <= 30.0 and d["page_mb"] <= 20.0
+        verdicts.append(
+            {
+                "target": "dashboard <= 30 s, page <= 20 MB",
+                "measured": f"{_fmt_s(d['seconds'])}, page {d['page_mb']:.1f} MB",
+                "met": "yes" if ok else "no",
+            }
         )
     if "dask" in report:
         d = report["dask"]
@@ -522,14 +626,15 @@ def _verdicts(report: dict[str, Any]) -> tuple[dict[str, str], list[dict[str, st
             }
         )
     not_yet = [
-        "The dashboard at scale (page size and build time): not aggregated for scale yet "
-        "(it still embeds every run's row); not measured here.",
-        "The columnar store (Parquet/DuckDB with a run index): not built yet; the resume "
-        "scan and write_statistics above still read runs.csv through "
-        "sink.read_rows/read_runs, which hold every row.",
-        "The service at scale (paginated /runs, job status from running counts): not built "
-        "yet; the lookup above is BatchRuns' own (what replay uses).",
+        "The service at scale (paginated /runs, job status from running counts): not "
+        "measured here; `sink.find_row` and `sink.status_counts` (the run index and the "
+        "store's status column) are what it can call.",
     ]
+    if big not in res.get("dashboard", {}):
+        not_yet.append(
+            "The dashboard at the largest size: not run (`--dashboard-max`); it reads "
+            "what `dashboards/` reads, measured above where run."
+        )
     return notes, verdicts, not_yet
 
 

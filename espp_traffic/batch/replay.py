@@ -20,7 +20,7 @@ column is, and one the file lacks is a difference.
 from __future__ import annotations
 
 import random
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,6 +28,7 @@ from typing import Any
 from espp_traffic.batch.executor import RunFnRef, execute_run
 from espp_traffic.batch.sampling import BatchRuns
 from espp_traffic.batch.sink import (
+    find_row,
     format_row,
     read_manifest,
     read_rows,
@@ -87,6 +88,38 @@ class Replay:
         return not self.differences
 
 
+class StoredRows(Mapping[str, dict[str, str]]):
+    """A folder's stored rows by run id (cells as written, the first row of an id).
+
+    A lookup goes through :func:`~espp_traffic.batch.sink.find_row`: O(1) with the
+    folder's run index (the row read at its byte offset; an unknown id answered
+    without reading a row); iterating reads every row once (:func:`read_rows`).
+    """
+
+    def __init__(self, out_dir: Path) -> None:
+        self.out_dir = out_dir
+        self._all: dict[str, dict[str, str]] | None = None
+
+    def _rows(self) -> dict[str, dict[str, str]]:
+        if self._all is None:
+            self._all = {row["run_id"]: row for row in read_rows(self.out_dir)}
+        return self._all
+
+    def __getitem__(self, run_id: str) -> dict[str, str]:
+        if self._all is not None:
+            return self._all[run_id]
+        row = find_row(self.out_dir, run_id)
+        if row is None:
+            raise KeyError(run_id)
+        return row
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._rows())
+
+    def __len__(self) -> int:
+        return len(self._rows())
+
+
 @dataclass(frozen=True)
 class ResultsFolder:
     """A results folder's spec (from its manifest), its runs and its stored rows.
@@ -99,7 +132,7 @@ class ResultsFolder:
     path: Path
     spec: BatchSpec
     runs: Mapping[str, tuple[int, RunSpec]]
-    rows: dict[str, dict[str, str]]
+    rows: Mapping[str, dict[str, str]]
     columns: tuple[str, ...]
 
     @classmethod
@@ -112,8 +145,7 @@ class ResultsFolder:
             from espp_traffic.batch.search import SearchRuns
 
             runs = SearchRuns.read(out, spec).by_id
-        rows = {row["run_id"]: row for row in read_rows(out)}  # one row per run id
-        return cls(out, spec, runs, rows, stored_columns(out))
+        return cls(out, spec, runs, StoredRows(out), stored_columns(out))
 
     def replay(self, run_id: str, trace_path: Path, *, run_fn: RunFnRef | None = None) -> Replay:
         """Rerun ``run_id`` with its trace and compare its row with the stored one."""

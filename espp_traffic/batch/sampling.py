@@ -111,6 +111,70 @@ def run_seed(master_seed: int, scenario_index: int) -> int:
     return int(ss.generate_state(1, dtype=np.uint32)[0] >> 1)
 
 
+# numpy's SeedSequence constants (numpy/random/bit_generator.pyx): the hash of the entropy
+# into a pool of four 32-bit words and the first word of its generate_state
+_INIT_A, _MULT_A, _INIT_B, _MULT_B = 0x43B0D7E5, 0x931E8875, 0x8B51F9DD, 0x58F38DED
+_MIX_L, _MIX_R, _POOL, _SHIFT = 0xCA01F9DD, 0x4973F715, 4, 16
+
+
+def _uint32_words(x: int) -> list[int]:
+    """A non-negative int as SeedSequence reads it: 32-bit words, least significant first."""
+    words = [x & 0xFFFFFFFF]
+    x >>= 32
+    while x:
+        words.append(x & 0xFFFFFFFF)
+        x >>= 32
+    return words
+
+
+def run_seeds(master_seed: int, start: int, stop: int) -> np.ndarray:
+    """``[run_seed(master_seed, i) for i in range(start, stop)]`` as an ``int64`` array,
+    computed for all ``i`` at once.
+
+    The same arithmetic as ``SeedSequence(master_seed, spawn_key=(2, i))
+    .generate_state(1, dtype=np.uint32)[0] >> 1`` on uint32 words (wrapping): the
+    entropy words are the master seed's (padded with zeros to the pool's four, as
+    SeedSequence does with a spawn key), then ``2`` and ``i``; only the last varies
+    with ``i``, so each step of the hash is one array operation. An index of 2^32 or
+    more (two entropy words) goes through :func:`run_seed`. A test checks the result
+    bit for bit against numpy's SeedSequence.
+    """
+    if master_seed < 0:
+        raise ValueError(f"seed: {master_seed} is negative; the master seed is >= 0")
+    count = max(0, stop - start)
+    if stop > 2**32:
+        return np.array([run_seed(master_seed, i) for i in range(start, stop)], dtype=np.int64)
+    u = np.uint32
+    entropy = _uint32_words(master_seed)
+    entropy += [0] * (_POOL - len(entropy))
+    words: list[Any] = [u(w) for w in entropy]
+    words += [u(_STREAM_SEED), np.arange(start, stop, dtype=np.uint64).astype(np.uint32)]
+    hash_const = [u(_INIT_A)]
+
+    def hashmix(value: Any) -> Any:
+        value = value ^ hash_const[0]
+        hash_const[0] = hash_const[0] * u(_MULT_A)
+        value = value * hash_const[0]
+        return value ^ (value >> u(_SHIFT))
+
+    def mix(x: Any, y: Any) -> Any:
+        out = u(_MIX_L) * x - u(_MIX_R) * y
+        return out ^ (out >> u(_SHIFT))
+
+    with np.errstate(over="ignore"):  # uint32 arithmetic wraps, as in SeedSequence
+        pool = [hashmix(words[k]) for k in range(_POOL)]
+        for src in range(_POOL):
+            for dst in range(_POOL):
+                if src != dst:
+                    pool[dst] = mix(pool[dst], hashmix(pool[src]))
+        for src in range(_POOL, len(words)):
+            for dst in range(_POOL):
+                pool[dst] = mix(pool[dst], hashmix(words[src]))
+        first = (pool[0] ^ u(_INIT_B)) * (u(_INIT_B) * u(_MULT_B))
+        first = first ^ (first >> u(_SHIFT))
+    return np.broadcast_to(first >> u(1), (count,)).astype(np.int64)
+
+
 def run_id(scenario_index: int, planner: str) -> str:
     return f"s{scenario_index:05d}-{planner}"
 
@@ -171,6 +235,19 @@ def _from_unit(entry: Entry, domain: FieldDomain, u: float) -> Any:
         return min(max(x, low), high)
     values: list[Any] = entry.values if isinstance(entry, Choice) else list(entry)  # type: ignore[arg-type]
     return values[min(math.floor(u * len(values)), len(values) - 1)]
+
+
+def _column_from_units(entry: Entry, domain: FieldDomain, units: np.ndarray) -> list[Any]:
+    """:func:`_from_unit` of every unit number of one dimension. A uniform and a list
+    are mapped as arrays (the same IEEE operations as the scalar formula, so the same
+    floats: a test compares them); a truncated normal goes value by value."""
+    if isinstance(entry, Uniform):
+        return np.minimum(entry.low + units * (entry.high - entry.low), entry.high).tolist()
+    if isinstance(entry, Normal):
+        return [_from_unit(entry, domain, u) for u in units.tolist()]
+    values: list[Any] = entry.values if isinstance(entry, Choice) else list(entry)  # type: ignore[arg-type]
+    picks = np.minimum(np.floor(units * len(values)), len(values) - 1).astype(np.int64)
+    return [values[k] for k in picks.tolist()]
 
 
 def _is_varying(entry: Entry) -> bool:
@@ -239,6 +316,23 @@ class _Units:
             return np.asarray(self._sobol.random(count))
 
 
+_new_object = object.__new__
+_set_attr = object.__setattr__
+_RUN_FIELDS = frozenset(RunSpec.model_fields)
+
+
+def _same_model(a: RunSpec, b: RunSpec) -> bool:
+    """``a`` and ``b`` are the same object state (what ``==``, dumps and copies read)."""
+    return (
+        a == b
+        and a.__dict__ == b.__dict__
+        and set(a.__pydantic_fields_set__) == set(b.__pydantic_fields_set__)
+        and a.__pydantic_extra__ == b.__pydantic_extra__
+        and a.__pydantic_private__ == b.__pydantic_private__
+        and a.model_dump() == b.model_dump()
+    )
+
+
 class BatchRuns(Sequence[tuple[int, RunSpec]]):
     """The runs of a batch as a lazy sequence of ``(scenario_index, RunSpec)``.
 
@@ -255,19 +349,30 @@ class BatchRuns(Sequence[tuple[int, RunSpec]]):
         self.spec = spec
         self.planners = run_planners(spec)  # the planners, then the references
         dims = _dimensions(spec)
+        self._units_obj: _Units | None = None
+        self._units_spec: tuple[BatchSpec, int] | None = None
         self._fixed = [(s, k, e) for s, k, e, _ in dims if not _is_varying(e)]
         self._varying = [(s, k, e, d) for s, k, e, d in dims if _is_varying(e)]
         if spec.sampling.method == "grid":
             self._axes: list[list[Any]] = [list(e) for _, _, e, _ in self._varying]  # type: ignore[arg-type]
             self.n_scenarios = math.prod(len(a) for a in self._axes)
-            self._units: _Units | None = None
         else:
             self._axes = []
             self.n_scenarios = int(spec.sampling.n or 0)
             if spec.sampling.method == "saltelli":  # n base points
                 per_point = saltelli_rows_per_point(len(self._varying), spec.sampling.second_order)
                 self.n_scenarios *= per_point
-            self._units = _Units(spec, len(self._varying))
+            self._units_spec = (spec, len(self._varying))  # built when a scenario is asked for
+        self._check_run_fields()
+
+    @property
+    def _units(self) -> _Units | None:
+        """The unit numbers' source (``None`` for a grid), built on first use: a run-id
+        lookup (:meth:`index_of`) needs only the counts, not Latin hypercube's
+        permutations or a Saltelli design."""
+        if self._units_obj is None and self._units_spec is not None:
+            self._units_obj = _Units(*self._units_spec)
+        return self._units_obj
 
     # ------------------------------------------------------------------ scenarios
 
@@ -283,10 +388,12 @@ class BatchRuns(Sequence[tuple[int, RunSpec]]):
                 rows.append(digits[::-1])
             return rows
         units = self._units(start, stop)
-        return [
-            [_from_unit(e, d, float(units[r, j])) for j, (_, _, e, d) in enumerate(self._varying)]
-            for r in range(stop - start)
+        columns = [
+            _column_from_units(e, d, units[:, j]) for j, (_, _, e, d) in enumerate(self._varying)
         ]
+        return (
+            [list(row) for row in zip(*columns, strict=True)] if columns else [[]] * (stop - start)
+        )
 
     def scenarios(self, start: int = 0, stop: int | None = None) -> list[dict[str, dict[str, Any]]]:
         """Scenarios ``start..stop-1`` as ``{"scenario": {...}, "planner_params": {...}}``."""
@@ -305,18 +412,56 @@ class BatchRuns(Sequence[tuple[int, RunSpec]]):
             out.append(scen)
         return out
 
+    def _build_run(self, run_id: str, planner: str, seed: int, scenario: ScenarioParams) -> RunSpec:
+        """A ``RunSpec`` of fields already checked (:meth:`_check_run_fields`), without
+        validation: the object ``RunSpec.model_construct`` makes, set up directly."""
+        rs = _new_object(RunSpec)
+        _set_attr(
+            rs,
+            "__dict__",
+            {"run_id": run_id, "planner": planner, "seed": seed, "scenario": scenario},
+        )
+        _set_attr(rs, "__pydantic_fields_set__", _RUN_FIELDS)
+        _set_attr(rs, "__pydantic_extra__", None)
+        _set_attr(rs, "__pydantic_private__", None)
+        return rs
+
+    def _check_run_fields(self) -> None:
+        """Validate, once for the batch, the fields of a ``RunSpec`` that
+        :meth:`_scenario_runs` then sets without validation: every planner's run id
+        at the largest scenario index (the longest id; the pattern and the length
+        limit) and the seed bounds. A seed is a 32-bit word shifted right by one, in
+        ``[0, 2^31 - 1]`` by construction; a ``ScenarioParams`` is validated for each
+        scenario (its cross-field checks depend on the values)."""
+        last = max(self.n_scenarios - 1, 0)
+        for planner in self.planners:
+            RunSpec(run_id=run_id(last, planner), planner=planner, seed=2**31 - 1)
+        # the direct construction is model_construct's object, or model_construct is used
+        scenario = ScenarioParams()
+        fast = self._build_run(run_id(0, "x"), "x", 1, scenario)
+        built = RunSpec.model_construct(
+            run_id=run_id(0, "x"), planner="x", seed=1, scenario=scenario
+        )
+        valid = RunSpec(run_id=run_id(0, "x"), planner="x", seed=1, scenario=scenario)
+        if not _same_model(fast, built) or not _same_model(fast, valid):
+            self._build_run = self._construct  # type: ignore[method-assign]
+
+    @staticmethod
+    def _construct(run_id: str, planner: str, seed: int, scenario: ScenarioParams) -> RunSpec:
+        return RunSpec.model_construct(run_id=run_id, planner=planner, seed=seed, scenario=scenario)
+
     def _scenario_runs(self, start: int, stop: int) -> Iterator[tuple[int, RunSpec]]:
+        seeds = run_seeds(self.spec.seed, start, stop).tolist()
+        build = self._build_run  # fields checked once (_check_run_fields)
         for i, scen in enumerate(self.scenarios(start, stop), start=start):
             params = {k: float(v) for k, v in scen["planner_params"].items()}
             drivers = {k: float(v) for k, v in scen["driver_params"].items()}
             scenario = ScenarioParams(
                 **scen["scenario"], planner_params=params, driver_params=drivers
             )
-            seed = run_seed(self.spec.seed, i)
+            seed = seeds[i - start]
             for planner in self.planners:
-                rs = RunSpec(
-                    run_id=run_id(i, planner), planner=planner, seed=seed, scenario=scenario
-                )
+                rs = build(run_id=run_id(i, planner), planner=planner, seed=seed, scenario=scenario)
                 yield i, rs
 
     # ------------------------------------------------------------------ the sequence

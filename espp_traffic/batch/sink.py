@@ -60,27 +60,39 @@ all go through them, so they agree on every row.
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import io
 import json
 import logging
-import math
-import os
 import platform
-import types
-import typing
-import zlib
+from collections.abc import Container, Iterator
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any
 
 from pydantic import ValidationError
-from pydantic_core import PydanticUndefined
 
 from espp_traffic._version import __version__
+from espp_traffic.batch.columns import (
+    MANIFEST_JSON,
+    RECORD_CHECK,
+    RUNS_CSV,
+    ColumnType,
+    _check_cells,
+    _encode_cells,
+    _parse_cell,
+    column_types,
+    file_columns,
+    format_value,
+    os_error_with_path,
+    record_check,
+    runs_columns,
+    write_atomic,
+)
+from espp_traffic.batch.columns import ColumnKind as ColumnKind  # re-exported
 from espp_traffic.batch.spec import (
     BatchSpec,
     Choice,
@@ -90,15 +102,15 @@ from espp_traffic.batch.spec import (
     spec_hash,
     swept_parameters,
 )
-from espp_traffic.schema import RunResult, ScenarioParams
+from espp_traffic.schema import ScenarioParams
 
 if TYPE_CHECKING:
     import pandas as pd
 
+    from espp_traffic.batch.store import StoreState
+
 log = logging.getLogger("espp_traffic.batch")
 
-MANIFEST_JSON = "manifest.json"
-RUNS_CSV = "runs.csv"
 SUMMARY_CSV = "summary.csv"
 COMPARISON_CSV = "comparison.csv"
 TRACES_DIR = "traces"
@@ -106,9 +118,6 @@ EVENTS_CSV = "events.csv"
 #: ``events.csv``: the run's identity, then one emergent cut-in
 #: (:data:`espp_traffic.events.EVENT_COLUMNS`); ``docs/results-schema.md``
 EVENT_ID_COLUMNS = ("run_id", "planner", "seed", "scenario_index")
-#: the last column of a ``runs.csv`` this version writes: CRC-32 (8 hex digits) of
-#: the line before it (the other cells as written, comma-separated, without the comma)
-RECORD_CHECK = "record_crc32"
 MANIFEST_KEYS = (
     "name",
     "spec",
@@ -121,17 +130,6 @@ MANIFEST_KEYS = (
     "versions",
     "created_utc",
 )
-
-
-def runs_columns() -> list[str]:
-    """The columns of ``runs.csv``: ``RunResult.columns()`` then ``scenario_index``."""
-    return [*RunResult.columns(), "scenario_index"]
-
-
-def file_columns() -> list[str]:
-    """The header of a ``runs.csv`` this version writes: :func:`runs_columns` and
-    :data:`RECORD_CHECK`."""
-    return [*runs_columns(), RECORD_CHECK]
 
 
 def is_older_header(header: list[str]) -> bool:
@@ -148,68 +146,6 @@ def is_older_header(header: list[str]) -> bool:
         ):
             return True
     return False
-
-
-def record_check(line: str) -> str:
-    """The :data:`RECORD_CHECK` cell of a line whose other cells are ``line``
-    (CSV-encoded, no trailing comma or newline)."""
-    return f"{zlib.crc32(line.encode('utf-8')):08x}"
-
-
-def _encode_cells(cells: list[str]) -> str:
-    """``cells`` as one CSV record, as the writer writes it, without its newline."""
-    buf = io.StringIO()
-    csv.writer(buf, lineterminator="\n").writerow(cells)  # "\n" in a cell is quoted
-    return buf.getvalue()[:-1]
-
-
-def os_error_with_path(exc: OSError, path: Path | str) -> OSError:
-    """``exc`` with ``path`` as its file name (a write on an open file names none)."""
-    if exc.filename is not None:
-        return exc
-    out = type(exc)(exc.errno, exc.strerror or str(exc), str(path))
-    out.__cause__ = exc
-    return out
-
-
-def write_atomic(path: Path, data: str | bytes) -> Path:
-    """Write ``data`` to ``path`` whole or not at all: a temporary file in the same
-    folder, flushed and fsynced, then renamed over ``path`` (the folder fsynced too).
-
-    On any failure the temporary file is removed and ``path`` is left as it was;
-    an ``OSError`` names the file.
-    """
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    raw = data.encode("utf-8") if isinstance(data, str) else data
-    try:
-        with tmp.open("wb") as fh:
-            fh.write(raw)
-            fh.flush()
-            os.fsync(fh.fileno())
-        tmp.replace(path)
-    except OSError as exc:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        raise os_error_with_path(exc, path) from exc
-    with contextlib.suppress(OSError):  # the rename reaches the disk with its folder
-        fd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-    return path
-
-
-def format_value(value: Any) -> str:
-    """One CSV field: ``repr`` for floats (exact round trip), empty for ``None``."""
-    if value is None:
-        return ""
-    if isinstance(value, bool):
-        return "True" if value else "False"
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
 
 
 def format_row(row: dict[str, Any]) -> dict[str, str]:
@@ -354,37 +290,10 @@ class DroppedRow:
 
 
 def _check_line(
-    cells: list[str], header: list[str], types_: dict[str, ColumnType], seen: set[str]
+    cells: list[str], header: list[str], types_: dict[str, ColumnType], seen: Container[str]
 ) -> str | None:
     """Why a split line of ``runs.csv`` is not a good row (``None``: it is)."""
-    if len(cells) != len(header):
-        return f"{len(cells)} fields for a header of {len(header)} (a torn line)"
-    checked = header[-1] == RECORD_CHECK
-    if checked and record_check(_encode_cells(cells[:-1])) != cells[-1]:
-        return "its record check does not match (a torn or edited line)"
-    row = dict(zip(header, cells, strict=True))
-    run_id = row.get("run_id", "")
-    if not run_id:
-        return "column run_id is empty"
-    if run_id in seen:
-        return "a second row of this run id"
-    typed: dict[str, Any] = {}
-    for name, col in types_.items():
-        if name not in row:  # a later column of an older file: its field's default
-            continue
-        try:
-            typed[name] = _parse_cell(row[name], col)
-        except ValueError as exc:
-            return f"column {name}: {row[name]!r} is not {exc}"
-    typed.pop("scenario_index")
-    try:
-        RunResult.model_validate(typed)
-    except ValidationError as exc:
-        first = exc.errors(include_url=False)[0]
-        return f"not a valid RunResult ({'.'.join(map(str, first['loc']))}: {first['msg']})"
-    if not typed["planner"]:
-        return "column planner is empty"
-    return None
+    return _check_cells(cells, header, types_, seen)[0]
 
 
 def _records(text: str) -> list[str]:
@@ -403,7 +312,7 @@ def _records(text: str) -> list[str]:
     return out
 
 
-def repair_runs(out_dir: Path) -> list[DroppedRow]:
+def repair_runs(out_dir: Path, *, state: StoreState | None = None) -> list[DroppedRow]:
     """Check every line of ``runs.csv`` against ``RunResult`` (and its record check);
     rewrite the file atomically without the lines that fail, log each, return them.
 
@@ -413,20 +322,37 @@ def repair_runs(out_dir: Path) -> list[DroppedRow]:
     :data:`~espp_traffic.schema.LATER_COLUMNS` (:func:`is_older_header`; such a
     folder resumes when nothing is left to run, :class:`RunsWriter` refuses a row).
 
+    The lines the columnar store holds (:mod:`espp_traffic.batch.store`: it matches
+    the file, CRC-32 of its byte range, and a line enters it only when it passes these
+    checks) are not checked again: only the lines after its range are read. ``state``:
+    the store's :func:`~espp_traffic.batch.store.current_state`, when the caller has it.
+
     Raises
     ------
     ValueError
         When the header is not this version's.
     """
+    from espp_traffic.batch import store
+
     path = Path(out_dir) / RUNS_CSV
     if not path.is_file():
         return []
-    text = path.read_bytes().decode("utf-8", errors="replace")
-    lines = _records(text)
+    if state is None:
+        state = store.current_state(Path(out_dir))
+    skip = 0 if state is None else state.covered
+    with path.open("rb") as fh:
+        prefix = fh.read(skip)
+        text = fh.read().decode("utf-8", errors="replace")
+    if state is not None:
+        header_text = prefix[: state.header_end].decode("utf-8", errors="replace")
+        lines = [header_text, *_records(text)]
+    else:
+        lines = _records(text)
     if not lines:
         return []
     if not lines[0].endswith("\n"):  # killed while writing the header: no runs yet
         write_atomic(path, b"")
+        store.remove_store(Path(out_dir))
         return []
     header = next(csv.reader(io.StringIO(lines[0])), [])
     if header not in (runs_columns(), file_columns()) and not is_older_header(header):
@@ -434,10 +360,11 @@ def repair_runs(out_dir: Path) -> list[DroppedRow]:
             f"out: {path} has other columns than this version writes (see docs/results-schema.md)"
         )
     types_ = column_types()
-    kept = [lines[0]]
+    kept = [prefix if state is not None else lines[0].encode("utf-8")]
     dropped: list[DroppedRow] = []
-    seen: set[str] = set()
-    for number, line in enumerate(lines[1:], start=2):
+    seen: Any = set() if state is None else store.stored_ids(Path(out_dir), state)
+    first = 2 if state is None else 2 + state.records
+    for number, line in enumerate(lines[1:], start=first):
         if not line.endswith("\n"):
             reason: str | None = "a half-written last line"
             cells: list[str] = []
@@ -451,12 +378,12 @@ def repair_runs(out_dir: Path) -> list[DroppedRow]:
                 reason = _check_line(cells, header, types_, seen)
         if reason is None:
             seen.add(cells[header.index("run_id")])
-            kept.append(line)
+            kept.append(line.encode("utf-8"))
             continue
         run_id = cells[0] if cells and header[0] == "run_id" else ""
         dropped.append(DroppedRow(number, run_id, reason))
     if dropped:
-        write_atomic(path, "".join(kept).encode("utf-8"))
+        write_atomic(path, b"".join(kept))  # the store's range is kept byte for byte
         for d in dropped:
             log.warning(
                 "%s: line %d (run %s) dropped, to be run again: %s",
@@ -468,8 +395,13 @@ def repair_runs(out_dir: Path) -> list[DroppedRow]:
     return dropped
 
 
-def open_results_dir(out_dir: Path, spec: BatchSpec, n_runs: int) -> set[str]:
+def open_results_dir(out_dir: Path, spec: BatchSpec, n_runs: int) -> AbstractSet[str]:
     """Prepare ``out_dir`` for ``spec``; return the run ids already in ``runs.csv``.
+
+    The ids come from the columnar store's run index once the store is brought up to
+    date (:func:`~espp_traffic.batch.store.sync_store`): a set-like
+    :class:`~espp_traffic.batch.store.DoneRuns` whose ``in`` is O(1), without reading a
+    row; a ``set`` when the store cannot be written.
 
     A new folder gets its manifest (written atomically). An existing one has its
     manifest checked (:func:`check_manifest`) and ``runs.csv`` repaired
@@ -511,19 +443,38 @@ def open_results_dir(out_dir: Path, spec: BatchSpec, n_runs: int) -> set[str]:
         write_atomic(manifest_path, json.dumps(build_manifest(spec, n_runs), indent=2) + "\n")
     if not runs_path.exists():
         return set()
-    repair_runs(out_dir)
+    from espp_traffic.batch import store
+    from espp_traffic.batch.sampling import BatchRuns
+
+    checked = store.current_state(out_dir)  # read once for the repair and the update
+    dropped = repair_runs(out_dir, state=checked)
+    state = store.sync_store(out_dir, state=None if dropped else checked)
+    if state is not None and state.covered == runs_path.stat().st_size:
+        runs = BatchRuns(spec)
+        mask = store.stored_positions(out_dir, state, runs)
+        if mask is not None:
+            return store.DoneRuns(runs, mask, set(state.other_ids))
     return {row["run_id"] for row in read_rows(out_dir)}
 
 
 class RunsWriter:
     """Appends rows to ``runs.csv``, one flushed line per finished run.
 
+    Every ``sync_rows`` rows (:data:`~espp_traffic.batch.store.SYNC_ROWS`) and on
+    :meth:`close`, the columnar store is extended from the file
+    (:func:`~espp_traffic.batch.store.sync_store`); rows written after the last update
+    are read from ``runs.csv`` until the next.
+
     A new (or empty) file gets :func:`file_columns` and every line its record
     check; a file written before record checks existed is continued in its own
     format (no check cell). An ``OSError`` (a full disk) names the file.
     """
 
-    def __init__(self, out_dir: Path) -> None:
+    def __init__(self, out_dir: Path, *, sync_rows: int | None = None) -> None:
+        from espp_traffic.batch.store import SYNC_ROWS
+
+        self.sync_rows = SYNC_ROWS if sync_rows is None else sync_rows
+        self._unsynced = 0
         self.path = Path(out_dir) / RUNS_CSV
         new = not self.path.exists() or self.path.stat().st_size == 0
         self.checked = True
@@ -542,6 +493,19 @@ class RunsWriter:
             raise os_error_with_path(exc, self.path) from exc
 
     def append(self, row: dict[str, Any]) -> None:
+        self._append(row)
+        self._unsynced += 1
+        if self._unsynced >= self.sync_rows:
+            self.sync()
+
+    def sync(self) -> None:
+        """Bring the columnar store up to date with the lines written so far."""
+        from espp_traffic.batch.store import sync_store
+
+        self._unsynced = 0
+        sync_store(self.path.parent)
+
+    def _append(self, row: dict[str, Any]) -> None:
         if self.older:
             raise ValueError(
                 f"out: {self.path} was written before some columns of this version "
@@ -562,6 +526,8 @@ class RunsWriter:
             self._fh.close()
         except OSError as exc:  # the buffer could not be written (a full disk)
             raise os_error_with_path(exc, self.path) from exc
+        if self._unsynced:
+            self.sync()
 
     def __enter__(self) -> RunsWriter:
         return self
@@ -663,81 +629,11 @@ def _complete_text(path: Path) -> str:
     return text
 
 
-ColumnKind = Literal["str", "bool", "int", "float"]
-
-
-@dataclass(frozen=True, slots=True)
-class ColumnType:
-    """How one ``runs.csv`` column reads: its kind, whether it may be empty, the
-    values a ``Literal`` field allows (empty: any), the text of its default."""
-
-    kind: ColumnKind
-    nullable: bool
-    choices: tuple[str, ...] = ()
-    default: str | None = None  # None: the column is required
-
-
-def _column_type(annotation: Any, default: Any) -> ColumnType:
-    nullable = False
-    if typing.get_origin(annotation) in (typing.Union, types.UnionType):
-        args = typing.get_args(annotation)
-        nullable = type(None) in args
-        (annotation,) = [a for a in args if a is not type(None)]
-    text = None if default is PydanticUndefined else format_value(default)
-    if typing.get_origin(annotation) is Literal:
-        return ColumnType("str", nullable, tuple(map(str, typing.get_args(annotation))), text)
-    for kind, py_type in (("str", str), ("bool", bool), ("int", int), ("float", float)):
-        if annotation is py_type:
-            return ColumnType(kind, nullable, (), text)  # type: ignore[arg-type]
-    raise TypeError(f"RunResult: unsupported column type {annotation!r}")
-
-
-def column_types() -> dict[str, ColumnType]:
-    """The columns of ``runs.csv`` (:func:`runs_columns` order) and how each reads."""
-    out = {
-        name: _column_type(info.annotation, info.default)
-        for name, info in RunResult.model_fields.items()
-    }
-    out["scenario_index"] = ColumnType("int", False)
-    return out
-
-
-_TRUE = frozenset({"true", "1"})
-_FALSE = frozenset({"false", "0"})
-
-
-def _parse_cell(cell: str, col: ColumnType) -> Any:
-    """The typed value of one cell; ``ValueError`` (with what was expected) if it does
-    not parse."""
-    if cell == "" and (col.nullable or (col.kind == "str" and not col.choices)):
-        return None if col.nullable else ""
-    if col.kind == "str":
-        if col.choices and cell not in col.choices:
-            raise ValueError(f"one of {', '.join(col.choices)}")
-        return cell
-    if col.kind == "bool":
-        low = cell.strip().lower()
-        if low in _TRUE:
-            return True
-        if low in _FALSE:
-            return False
-        raise ValueError("True or False")
-    try:
-        return int(cell) if col.kind == "int" else float(cell)
-    except ValueError:
-        raise ValueError("an integer" if col.kind == "int" else "a number") from None
-
-
-def _read_checked(out_dir: Path) -> tuple[list[dict[str, str]], list[dict[str, Any]]]:
-    """``runs.csv`` as written and typed, row by row (the rules in the module docstring)."""
-    path = Path(out_dir) / RUNS_CSV
-    if not path.is_file():
-        return [], []
-    text = _complete_text(path)
-    if not text:  # killed before the header was flushed: no runs yet
-        return [], []
-    reader = csv.DictReader(io.StringIO(text))
-    header = list(reader.fieldnames or [])
+def _header_plan(
+    path: Path, header: list[str]
+) -> tuple[list[str], bool, dict[str, ColumnType], dict[str, str]]:
+    """The columns of a ``runs.csv`` header (without the record check), whether lines
+    carry one, the column types and the text filling the columns the file lacks."""
     checked = bool(header) and header[-1] == RECORD_CHECK
     if checked:
         header = header[:-1]
@@ -751,39 +647,167 @@ def _read_checked(out_dir: Path) -> tuple[list[dict[str, str]], list[dict[str, A
     fill = {
         n: col.default for n, col in types_.items() if n not in header and col.default is not None
     }
+    return header, checked, types_, fill
+
+
+def _iter_checked(
+    out_dir: Path, start: int = 0, seen: Any = None, first_line: int = 2
+) -> Iterator[tuple[int, dict[str, str], dict[str, Any]]]:
+    """``(byte offset, cells as written, typed values)`` of the rows of ``runs.csv``
+    from byte ``start`` (0: from the first row; otherwise a line start after the
+    header, ``seen`` the run ids before it and ``first_line`` its line number), one
+    at a time, by the rules of the module docstring."""
+    from espp_traffic.batch.store import iter_records
+
+    path = Path(out_dir) / RUNS_CSV
+    if not path.is_file():
+        return
+    with path.open("rb") as fh:
+        records = iter_records(fh, 0)
+        first = next(records, None)
+        if first is None:  # killed before the header was flushed: no runs yet
+            return
+        raw_header = next(csv.reader(io.StringIO(first[1].decode("utf-8"))), [])
+        header, checked, types_, fill = _header_plan(path, raw_header)
+        if start:
+            records = iter_records(fh, start)
+        seen = set() if seen is None else seen
+        width = len(raw_header)
+        line = first_line - 1
+        for offset, record in records:
+            cells = next(csv.reader(io.StringIO(record.decode("utf-8"))), [])
+            if not cells:
+                continue  # a blank line is no record (as csv.DictReader reads it)
+            line += 1
+            if len(cells) != width:
+                raise ValueError(
+                    f"{path}: line {line} has another number of fields than the header"
+                )
+            if checked:
+                check = cells.pop()
+                if record_check(_encode_cells(cells)) != check:
+                    raise ValueError(
+                        f"{path}: line {line}: its {RECORD_CHECK} does not match (a torn or "
+                        "edited record); resuming the batch drops it and runs it again"
+                    )
+            row = dict(zip(header, cells, strict=True))
+            run_id = row.get("run_id", "")
+            if not run_id:
+                raise ValueError(f"{path}: line {line}: column run_id is empty")
+            if run_id in seen:
+                continue  # the first row of a run id wins
+            seen.add(run_id)
+            full = {name: row[name] if name in row else fill[name] for name in types_}
+            typed: dict[str, Any] = {}
+            for name, col in types_.items():
+                try:
+                    typed[name] = _parse_cell(full[name], col)
+                except ValueError as exc:
+                    raise ValueError(
+                        f"{path}: run {run_id}, column {name}: {full[name]!r} is not {exc}"
+                    ) from None
+            if not typed["planner"]:
+                raise ValueError(f"{path}: run {run_id}, column planner: empty")
+            yield offset, full, typed
+
+
+def _read_checked(out_dir: Path) -> tuple[list[dict[str, str]], list[dict[str, Any]]]:
+    """``runs.csv`` as written and typed, row by row (the rules in the module docstring)."""
     raw_rows: list[dict[str, str]] = []
     typed_rows: list[dict[str, Any]] = []
-    seen: set[str] = set()
-    for line, row in enumerate(reader, start=2):
-        if None in row or any(v is None for v in row.values()):
-            raise ValueError(f"{path}: line {line} has another number of fields than the header")
-        if checked:
-            check = row.pop(RECORD_CHECK)
-            if record_check(_encode_cells([row[c] for c in header])) != check:
-                raise ValueError(
-                    f"{path}: line {line}: its {RECORD_CHECK} does not match (a torn or edited "
-                    "record); resuming the batch drops it and runs it again"
-                )
-        run_id = row.get("run_id", "")
-        if not run_id:
-            raise ValueError(f"{path}: line {line}: column run_id is empty")
-        if run_id in seen:
-            continue  # the first row of a run id wins
-        seen.add(run_id)
-        cells = {name: row[name] if name in row else fill[name] for name in types_}
-        typed: dict[str, Any] = {}
-        for name, col in types_.items():
-            try:
-                typed[name] = _parse_cell(cells[name], col)
-            except ValueError as exc:
-                raise ValueError(
-                    f"{path}: run {run_id}, column {name}: {cells[name]!r} is not {exc}"
-                ) from None
-        if not typed["planner"]:
-            raise ValueError(f"{path}: run {run_id}, column planner: empty")
-        raw_rows.append(cells)
+    for _, raw, typed in _iter_checked(Path(out_dir)):
+        raw_rows.append(raw)
         typed_rows.append(typed)
     return raw_rows, typed_rows
+
+
+def iter_runs(
+    out_dir: Path, chunk_rows: int | None = None, columns: list[str] | None = None
+) -> Iterator[pd.DataFrame]:
+    """``runs.csv`` as typed DataFrames of at most ``chunk_rows`` rows, in file order:
+    :func:`read_runs` a chunk at a time (the same rows, columns, dtypes and values;
+    ``columns``: only those), so the whole file is never held.
+
+    The rows the columnar store holds (:mod:`espp_traffic.batch.store`, when it matches
+    the file) are read from it a row group at a time; the lines after its range (or
+    every line, without a store) are read from ``runs.csv`` by the reader's rules.
+    Nothing is written.
+    """
+    from espp_traffic.batch import store
+
+    out_dir = Path(out_dir)
+    size = chunk_rows or store.GROUP_ROWS
+    state = store.current_state(out_dir)
+    names = list(column_types()) if columns is None else list(columns)
+    start, seen, first_line = 0, None, 2
+    if state is not None:
+        wanted = None if columns is None else [*names, "run_id"]
+        for table in store.iter_store_tables(out_dir, state, wanted):
+            frame = store.frame_from_table(table, names)
+            for lo in range(0, len(frame), size):
+                yield frame.iloc[lo : lo + size].reset_index(drop=True)
+        start, first_line = state.covered, 2 + state.records
+        path = out_dir / RUNS_CSV
+        if path.stat().st_size == start:
+            return
+        seen = store.stored_ids(out_dir, state)
+    batch: list[dict[str, Any]] = []
+    for _, _, typed in _iter_checked(out_dir, start, seen, first_line):
+        batch.append(typed)
+        if len(batch) == size:
+            yield store.frame_from_typed(batch)[names]
+            batch = []
+    if batch:
+        yield store.frame_from_typed(batch)[names]
+
+
+def read_row_at(out_dir: Path, offset: int) -> dict[str, str]:
+    """The row of the ``runs.csv`` line at byte ``offset`` as :func:`read_rows` gives it
+    (cells as written, every column of this version); its record check is verified."""
+    from espp_traffic.batch.store import iter_records
+
+    path = Path(out_dir) / RUNS_CSV
+    with path.open("rb") as fh:
+        first = next(iter_records(fh, 0), None)
+        if first is None or offset < len(first[1]):
+            raise ValueError(f"{path}: byte {offset} is not the start of a row")
+        raw_header = next(csv.reader(io.StringIO(first[1].decode("utf-8"))), [])
+        header, checked, types_, fill = _header_plan(path, raw_header)
+        found = next(iter_records(fh, offset), None)
+    if found is None:
+        raise ValueError(f"{path}: no complete row at byte {offset}")
+    cells = next(csv.reader(io.StringIO(found[1].decode("utf-8"))), [])
+    if len(cells) != len(raw_header) or (
+        checked and record_check(_encode_cells(cells[:-1])) != cells[-1]
+    ):
+        raise ValueError(f"{path}: the row at byte {offset} does not read (torn or edited)")
+    row = dict(zip(header, cells[: len(header)], strict=True))
+    return {name: row[name] if name in row else fill[name] for name in types_}
+
+
+def find_row(out_dir: Path, run_id: str) -> dict[str, str] | None:
+    """The row of ``run_id`` as :func:`read_rows` gives it, or ``None`` when the folder has
+    no row of it.
+
+    With a current columnar store and its run index (a batch's folder), this is O(1):
+    the index gives the line's byte offset, and an id the index lacks is known absent
+    when the store covers the whole file, without reading a row. Otherwise the rows
+    are read (:func:`read_rows`).
+    """
+    from espp_traffic.batch import store
+
+    out_dir = Path(out_dir)
+    state = store.current_state(out_dir)
+    if state is not None and state.n_index is not None:
+        found = store.locate(out_dir, run_id, state)
+        if found is not None:
+            return read_row_at(out_dir, found[1])
+        if state.covered == (out_dir / RUNS_CSV).stat().st_size and not state.other_ids:
+            return None
+    for row in read_rows(out_dir):
+        if row["run_id"] == run_id:
+            return row
+    return None
 
 
 def stored_columns(out_dir: Path) -> tuple[str, ...]:
@@ -813,8 +837,11 @@ def read_rows(out_dir: Path) -> list[dict[str, str]]:
 def status_counts(out_dir: Path) -> tuple[int, int]:
     """``(rows, rows with status = error)`` of ``out_dir/runs.csv`` (0, 0 when absent),
     read as :func:`read_runs` reads it (a ``ValueError`` when it refuses the file)."""
-    rows = read_rows(out_dir)
-    return len(rows), sum(row["status"] != "ok" for row in rows)
+    rows = failed = 0
+    for chunk in iter_runs(Path(out_dir), columns=["status"]):
+        rows += len(chunk)
+        failed += int((chunk["status"] != "ok").sum())
+    return rows, failed
 
 
 def read_runs(out_dir: Path) -> pd.DataFrame:
@@ -834,18 +861,11 @@ def read_runs(out_dir: Path) -> pd.DataFrame:
     """
     import pandas as pd
 
-    typed_rows = _read_checked(Path(out_dir))[1]
-    columns: dict[str, Any] = {}
-    for name, col in column_types().items():
-        values = [r[name] for r in typed_rows]
-        if col.kind == "float":
-            columns[name] = pd.Series(
-                [math.nan if v is None else v for v in values], dtype="float64"
-            )
-        elif col.kind == "int" and not col.nullable:
-            columns[name] = pd.Series(values, dtype="int64")
-        elif col.kind == "bool" and not col.nullable:
-            columns[name] = pd.Series(values, dtype="bool")
-        else:
-            columns[name] = pd.Series(values, dtype="object")
-    return pd.DataFrame(columns)
+    from espp_traffic.batch.store import frame_from_typed
+
+    chunks = list(iter_runs(Path(out_dir)))
+    if not chunks:
+        return frame_from_typed([])
+    if len(chunks) == 1:
+        return chunks[0]
+    return pd.concat(chunks, ignore_index=True)

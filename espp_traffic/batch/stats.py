@@ -59,6 +59,7 @@ from espp_traffic.batch.sink import (
     MANIFEST_JSON,
     RUNS_CSV,
     SUMMARY_CSV,
+    iter_runs,
     read_runs,
     write_atomic,
 )
@@ -1055,17 +1056,20 @@ def compute_statistics(out_dir: str | Path) -> tuple[pd.DataFrame, pd.DataFrame]
     out = Path(out_dir)
     if not (out / RUNS_CSV).is_file():
         raise ValueError(f"out: {out} has no {RUNS_CSV}")
-    runs = _with_planner_param_columns(read_runs(out))
     manifest_path = out / MANIFEST_JSON
-    manifest: dict[str, Any] = {}
-    if manifest_path.is_file():
-        manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
+    if manifest_path.is_file():  # the bins are the spec's: the rows are read a chunk at a time
+        manifest: dict[str, Any] = json.loads(manifest_path.read_text(encoding="utf-8"))
         planners = list(manifest.get("planners") or [])
-        bins = _bins_from_manifest(manifest)
-    else:
-        planners = list(dict.fromkeys(runs["planner"]))
-        bins = _bins_from_data(runs)
-    stats = RunningStatistics(planners, bins, _manifest_references(manifest, planners))
+        stats = RunningStatistics(
+            planners, _bins_from_manifest(manifest), _manifest_references(manifest, planners)
+        )
+        for chunk in iter_runs(out, CHUNK_ROWS):
+            stats.add(chunk)
+        return stats.summary(), stats.comparison()
+    # no manifest: the bins come from the values of every row, so all are read first
+    runs = _with_planner_param_columns(read_runs(out))
+    planners = list(dict.fromkeys(runs["planner"]))
+    stats = RunningStatistics(planners, _bins_from_data(runs), [])
     for start in range(0, len(runs), CHUNK_ROWS):
         stats.add(runs.iloc[start : start + CHUNK_ROWS])
     return stats.summary(), stats.comparison()
