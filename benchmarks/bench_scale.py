@@ -128,7 +128,7 @@ def synthesise(out: Path, n_runs: int) -> None:
         by_scenario.setdefault(int(row[ix]), []).append(row)
     base = sorted(by_scenario)
     with (out / RUNS_CSV).open("w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh)
+        w = csv.writer(fh, lineterminator="\n")  # as the batch's writer ends its lines
         w.writerow(header)
         for i in range(n_runs // len(run_planners(spec))):
             for row in by_scenario[base[i % len(base)]]:
@@ -169,13 +169,14 @@ def case(name: str, n_runs: int, folder: Path | None, before: Path | None) -> di
     from espp_traffic.batch.sampling import BatchRuns
 
     spec = _spec(n_runs)
-    extra: dict[str, Any] = {}
+    total = len(BatchRuns(spec))  # n_runs rounded down to whole scenarios
+    extra: dict[str, Any] = {"runs": total}
     if name == "expand":
         base = _rss_mb()
         t0 = time.perf_counter()
         count = sum(1 for _ in BatchRuns(spec))
         seconds = time.perf_counter() - t0
-        assert count == n_runs
+        assert count == total
     elif name == "store_build":
         from espp_traffic.batch.store import sync_store
 
@@ -184,7 +185,7 @@ def case(name: str, n_runs: int, folder: Path | None, before: Path | None) -> di
         t0 = time.perf_counter()
         state = sync_store(folder)
         seconds = time.perf_counter() - t0
-        assert state is not None and state.rows == n_runs
+        assert state is not None and state.rows == total
         extra["parts"] = len(state.parts)
         extra["store_mb"] = sum(p.stat().st_size for p in (folder / "runs.store").iterdir()) / 1e6
         extra["csv_mb"] = (folder / "runs.csv").stat().st_size / 1e6
@@ -198,7 +199,7 @@ def case(name: str, n_runs: int, folder: Path | None, before: Path | None) -> di
         existing = open_results_dir(folder, spec, n_runs)
         left = sum(1 for _ in BatchRuns(spec).iter_missing(existing))
         seconds = time.perf_counter() - t0
-        assert left == 0 and len(existing) == n_runs
+        assert left == 0 and len(existing) == total
         extra["done_type"] = type(existing).__name__
     elif name in ("stats", "stats_before"):
         import numpy as np
@@ -259,7 +260,7 @@ def case(name: str, n_runs: int, folder: Path | None, before: Path | None) -> di
             times[key], times[f"{key}_by_id"] = best, best_ids
         assert set(times) == {"known", "unknown", "known_by_id", "unknown_by_id"}
         seconds = max(times["known"], times["unknown"])
-        extra = {"setup_s": setup} | {f"{k}_s": v for k, v in times.items()}
+        extra |= {"setup_s": setup} | {f"{k}_s": v for k, v in times.items()}
     elif name == "dashboard":
         from dashboards.build import build_dashboard
 

@@ -457,6 +457,202 @@ def stored_ids(out_dir: Path, state: StoreState) -> _Seen:
     return _Seen(index, runs, state.rows, set(state.other_ids))
 
 
+#: bytes of runs.csv converted at a time (whole lines)
+BLOCK_BYTES = 1 << 25
+#: a block of at least this many lines goes through the columnar path (:func:`_fast_block`)
+FAST_MIN_LINES = 2048
+
+
+class _PartWriter:
+    """One part written a row group at a time to a temporary file, renamed into place
+    on :meth:`close` (a part is whole or absent)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        self._writer: Any = None
+
+    def write(self, table: pa.Table) -> None:
+        import pyarrow.parquet as pq
+
+        if self._writer is None:
+            self._writer = pq.ParquetWriter(self.tmp, arrow_schema(), compression="zstd")
+        self._writer.write_table(table, row_group_size=GROUP_ROWS)
+
+    def close(self) -> None:
+        if self._writer is None:
+            self.write(_table([], []))
+        self._writer.close()
+        with self.tmp.open("rb") as fh:
+            os.fsync(fh.fileno())
+        self.tmp.replace(self.path)
+
+    def discard(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+        with contextlib.suppress(OSError):
+            self.tmp.unlink()
+
+
+def _read_block(fh: Any, start: int) -> bytes:
+    """Up to :data:`BLOCK_BYTES` of whole lines from ``start`` (more when one line is
+    longer); ``b""`` at the end or before a half-written last line."""
+    fh.seek(start)
+    data = fh.read(BLOCK_BYTES)
+    while data and not data.endswith(b"\n"):
+        more = fh.read(BLOCK_BYTES)
+        if not more:
+            cut = data.rfind(b"\n")
+            return data[: cut + 1] if cut >= 0 else b""
+        data += more
+        cut = data.rfind(b"\n")
+        if cut >= 0:
+            return data[: cut + 1]
+    return data
+
+
+def _checked_record(
+    record: bytes, header: list[str], types_: dict[str, ColumnType], seen: _Seen
+) -> tuple[str | None, dict[str, Any] | None]:
+    from espp_traffic.batch.columns import _check_cells
+
+    try:
+        cells = next(csv.reader(io.StringIO(record.decode("utf-8"))), [])
+    except (UnicodeDecodeError, csv.Error):
+        return "not UTF-8 CSV", None
+    return _check_cells(cells, header, types_, seen)
+
+
+def _columnar_checks_suffice() -> bool:
+    """``RunResult`` checks nothing but its fields' types and its status-outcome rule,
+    which :func:`_fast_block` applies column by column (a constraint or a validator
+    added to ``RunResult`` turns the columnar path off until it learns it)."""
+    from espp_traffic.schema import Metric, RunResult
+
+    decorators = RunResult.__pydantic_decorators__
+    return (
+        set(decorators.model_validators) == {"_outcome_matches_status"}
+        and not decorators.field_validators
+        and all(
+            isinstance(m, Metric) for info in RunResult.model_fields.values() for m in info.metadata
+        )
+    )
+
+
+_BOOLS = {"true": True, "1": True, "false": False, "0": False}
+
+
+def _parse_column(values: list[str], col: ColumnType) -> list[Any]:
+    """:func:`~espp_traffic.batch.columns._parse_cell` of a whole column (the same
+    values; a ``ValueError`` or ``KeyError`` where a cell does not parse)."""
+    nullable = col.nullable
+    if col.kind == "str":
+        if col.choices:
+            allowed = set(col.choices)
+            out_s: list[Any] = [None if v == "" and nullable else v for v in values]
+            if any(v is not None and v not in allowed for v in out_s):
+                raise ValueError("a value outside the column's choices")
+            return out_s
+        return [None if v == "" else v for v in values] if nullable else values
+    if col.kind == "bool":
+        if nullable:
+            return [None if v == "" else _BOOLS[v.strip().lower()] for v in values]
+        return [_BOOLS[v.strip().lower()] for v in values]
+    conv = int if col.kind == "int" else float
+    if nullable:
+        return [None if v == "" else conv(v) for v in values]
+    return [conv(v) for v in values]
+
+
+def _fast_block(
+    block: bytes,
+    start: int,
+    header: list[str],
+    types_: dict[str, ColumnType],
+    seen: _Seen,
+    row: int,
+) -> tuple[pa.Table, int] | None:
+    """A block of whole lines converted column by column: the same rows as the line by
+    line path (:func:`~espp_traffic.batch.columns._check_cells`), or ``None`` when any
+    line is not plain (a quoted newline, a blank line, a record check that does not
+    match its bytes, a cell that does not parse, a row ``RunResult`` refuses): the
+    block then goes line by line, which stops at the first bad line."""
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    lines = block.count(b"\n")
+    if lines < FAST_MIN_LINES or not _FAST_OK:
+        return None
+    head = (",".join(f"c{j}" for j in range(len(header))) + "\n").encode()
+    try:
+        table = pacsv.read_csv(
+            io.BytesIO(head + block),
+            parse_options=pacsv.ParseOptions(newlines_in_values=False, ignore_empty_lines=False),
+            convert_options=pacsv.ConvertOptions(
+                column_types={f"c{j}": pa.string() for j in range(len(header))},
+                strings_can_be_null=False,
+                quoted_strings_can_be_null=False,
+            ),
+            read_options=pacsv.ReadOptions(
+                use_threads=False, block_size=len(block) + len(head) + 1
+            ),
+        )
+    except (pa.ArrowInvalid, UnicodeDecodeError):
+        return None
+    if table.num_rows != lines:
+        return None
+    cells = {name: table.column(j).to_pylist() for j, name in enumerate(header)}
+    raw = block.split(b"\n")[:-1]
+    if b"\r" in block:
+        return None
+    if header[-1] == "record_crc32":
+        from espp_traffic.batch.columns import _encode_cells
+
+        columns = [cells[name] for name in header[:-1]]
+        for k, (line, check) in enumerate(zip(raw, cells["record_crc32"], strict=True)):
+            cut = line.rfind(b",")
+            if cut < 0 or f"{zlib.crc32(line[:cut]):08x}" != check:
+                return None
+            # a quoted cell: the check is over the cells as the writer encodes them
+            if b'"' in line and _encode_cells([c[k] for c in columns]).encode() != line[:cut]:
+                return None
+    typed: dict[str, list[Any]] = {}
+    try:
+        for name, col in types_.items():
+            if name in cells:
+                typed[name] = _parse_column(cells[name], col)
+            else:  # a later column of an older file: its field's default
+                from espp_traffic.batch.columns import _parse_cell
+
+                typed[name] = [_parse_cell(col.default or "", col)] * lines
+    except (ValueError, KeyError):
+        return None
+    status, outcome = typed["status"], typed["outcome"]
+    ids, planners = typed["run_id"], typed["planner"]
+    for rid, planner, st, out in zip(ids, planners, status, outcome, strict=True):
+        if not rid or not planner or ((out == "error") != (st == "error") and out is not None):
+            return None
+    offsets = np.cumsum([0, *(len(x) + 1 for x in raw[:-1])], dtype=np.int64) + start
+    keep: list[int] = []
+    for k, rid in enumerate(typed["run_id"]):
+        if rid in seen:
+            continue
+        seen.add(rid, row + len(keep), int(offsets[k]))
+        keep.append(k)
+    if len(keep) < lines:
+        typed = {name: [vals[k] for k in keep] for name, vals in typed.items()}
+        offsets = offsets[keep]
+    arrays = []
+    for name, col in types_.items():
+        vals = typed[name]
+        if col.kind == "float":
+            arrays.append(pa.array([np.nan if v is None else v for v in vals], pa.float64()))
+        else:
+            arrays.append(pa.array(vals, _arrow_type(col)))
+    arrays.append(pa.array(offsets, pa.int64()))
+    return pa.Table.from_arrays(arrays, schema=arrow_schema()), lines
+
+
 def sync_store(out_dir: Path, *, state: StoreState | None = None) -> StoreState | None:
     """Bring ``runs.store/`` up to date with ``runs.csv`` and return its state.
 
@@ -467,7 +663,7 @@ def sync_store(out_dir: Path, *, state: StoreState | None = None) -> StoreState 
     A store that cannot be written (a read-only or full disk) is logged and left as
     it was; ``runs.csv`` is unaffected.
     """
-    from espp_traffic.batch.columns import _check_cells, column_types
+    from espp_traffic.batch.columns import column_types
 
     out_dir = Path(out_dir)
     path = _runs_csv(out_dir)
@@ -509,42 +705,60 @@ def sync_store(out_dir: Path, *, state: StoreState | None = None) -> StoreState 
             other = _stored_ids(out_dir, state)
         seen = _Seen(index, runs, state.rows, other)
         types_ = column_types()
-        typed_rows: list[dict[str, Any]] = []
-        offsets: list[int] = []
-        start = state.covered
-        end = start
+        name = f"part-{len(state.parts):06d}.parquet"
+        part = _PartWriter(sdir / name)
+        start = end = state.covered
         crc = records = 0
         row = state.rows
         with path.open("rb") as fh:
             size, mtime = os.fstat(fh.fileno()).st_size, os.fstat(fh.fileno()).st_mtime_ns
-            for offset, record in iter_records(fh, start):
-                try:
-                    cells = next(csv.reader(io.StringIO(record.decode("utf-8"))), [])
-                except (UnicodeDecodeError, csv.Error):
+            while True:
+                block = _read_block(fh, end)
+                if not block:
                     break
-                reason, typed = _check_cells(cells, header, types_, seen)
-                if reason == "a second row of this run id":
-                    pass  # the first row wins: the line is covered, not stored
-                elif reason is not None or typed is None:
+                fast = _fast_block(block, end, header, types_, seen, row)
+                if fast is not None:
+                    table, lines = fast
+                    part.write(table)
+                    crc, records, row = zlib.crc32(block, crc), records + lines, row + len(table)
+                    end += len(block)
+                    continue
+                typed_rows: list[dict[str, Any]] = []
+                offsets: list[int] = []
+                stop = False
+                before = records
+                for offset, record in iter_records(fh, end):
+                    if offset >= end + len(block):
+                        break
+                    reason, typed = _checked_record(record, header, types_, seen)
+                    if reason == "a second row of this run id":
+                        pass  # the first row wins: the line is covered, not stored
+                    elif reason is not None or typed is None:
+                        stop = True
+                        break
+                    else:
+                        seen.add(typed["run_id"], row, offset)
+                        typed_rows.append(typed)
+                        offsets.append(offset)
+                        row += 1
+                    crc = zlib.crc32(record, crc)
+                    records += 1
+                    end = offset + len(record)
+                if typed_rows:
+                    part.write(_table(typed_rows, offsets))
+                if stop or records == before:
                     break
-                else:
-                    seen.add(typed["run_id"], row, offset)
-                    typed_rows.append(typed)
-                    offsets.append(offset)
-                    row += 1
-                crc = zlib.crc32(record, crc)
-                records += 1
-                end = offset + len(record)
         if end > start:
-            name = f"part-{len(state.parts):06d}.parquet"
-            _write_part(sdir / name, _table(typed_rows, offsets))
+            part.close()
             if index is not None and seen.new:
                 ks = np.fromiter(seen.new.keys(), dtype=np.int64, count=len(seen.new))
                 vals = np.array(list(seen.new.values()), dtype=np.int64).reshape(-1, 2)
                 index[ks] = vals
                 index.flush()  # type: ignore[attr-defined]
-            state.parts.append(Part(name, len(typed_rows), start, end, crc, records))
+            state.parts.append(Part(name, row - state.rows, start, end, crc, records))
             state.other_ids = sorted(seen.other) if index is not None else []
+        else:
+            part.discard()
         if end == size:  # every complete line is covered: the file as it is now is current
             state.csv_size, state.csv_mtime_ns = size, mtime
         else:
@@ -556,6 +770,9 @@ def sync_store(out_dir: Path, *, state: StoreState | None = None) -> StoreState 
             "%s: the store could not be written (%s); runs.csv is read instead", out_dir, exc
         )
         return None
+
+
+_FAST_OK = _columnar_checks_suffice()
 
 
 def remove_store(out_dir: Path) -> None:

@@ -418,3 +418,95 @@ def test_runs_built_without_validation_are_the_validated_ones(method: str) -> No
         validated = RunSpec.model_validate(rs.model_dump())
         assert _same_model(rs, validated)
         assert rs.model_dump_json() == validated.model_dump_json()
+
+
+# ----------------------------------------------------------------- the columnar conversion
+
+
+def _stored_frame(out: Path) -> pd.DataFrame:
+    import pyarrow as pa
+
+    state = st.current_state(out)
+    assert state is not None
+    tables = list(st.iter_store_tables(out, state))
+    return st.frame_from_table(pa.concat_tables(tables)) if tables else read_runs(out).iloc[:0]
+
+
+def _convert(out: Path, monkeypatch: pytest.MonkeyPatch, min_lines: int) -> tuple[Any, int]:
+    """The store built from runs.csv alone, with blocks of ``min_lines`` lines or more
+    going the columnar way; also how many blocks did."""
+    used = []
+    real = st._fast_block
+
+    def counting(*args: Any) -> Any:
+        got = real(*args)
+        used.append(got is not None)
+        return got
+
+    monkeypatch.setattr(st, "FAST_MIN_LINES", min_lines)
+    monkeypatch.setattr(st, "_fast_block", counting)
+    st.remove_store(out)
+    state = st.sync_store(out)
+    return state, sum(used)
+
+
+def _quoted_rows() -> list[dict[str, Any]]:
+    rows = all_rows()
+    for k, r in enumerate(rows):  # a JSON cell with commas is written quoted
+        if k % 3 == 0:
+            r["planner_params"] = json.dumps({"k_a": 0.5 + k, "k_b": 2.0})
+    return rows
+
+
+def test_the_columnar_conversion_stores_what_the_line_by_line_one_does(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    out = write_folder(tmp_path / "r", _quoted_rows())
+    slow_state, fast_used = _convert(out, monkeypatch, 10**9)
+    assert fast_used == 0
+    slow = _stored_frame(out)
+    fast_state, fast_used = _convert(out, monkeypatch, 1)
+    assert fast_used == 1
+    assert fast_state.parts == slow_state.parts  # the same byte range, rows and CRC-32
+    assert_same_frame(_stored_frame(out), slow)
+    assert_same_frame(slow, reference_frame(out))
+    check_readers(out)
+
+
+@pytest.mark.parametrize(
+    "damage",
+    ["edited cell", "bad value", "blank line", "outcome of an error row", "duplicate id"],
+)
+def test_a_block_with_a_bad_line_is_converted_line_by_line(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, damage: str
+) -> None:
+    rows = _quoted_rows()
+    out = write_folder(tmp_path / "r", rows[:20])
+    if damage == "duplicate id":
+        append_lines(out, [dict(rows[4], gap_m=99.0), *rows[20:]])
+    elif damage == "outcome of an error row":
+        append_lines(out, [dict(rows[20], status="error", outcome="collision"), *rows[21:]])
+    else:
+        append_lines(out, rows[20:])
+    path = out / RUNS_CSV
+    lines = path.read_text(encoding="utf-8").splitlines(keepends=True)
+    if damage == "edited cell":  # the record check no longer matches
+        lines[25] = lines[25].replace("harness", "sumo", 1)
+    elif damage == "bad value":  # a cell that does not parse, its check redone
+        cells = next(csv.reader([lines[25]]))
+        cells[lines[0].split(",").index("seed")] = "1.5"
+        line = _encode_cells(cells[:-1])
+        lines[25] = f"{line},{record_check(line)}\n"
+    elif damage == "blank line":
+        lines.insert(25, "\n")
+    path.write_text("".join(lines), encoding="utf-8")
+    slow_state, _ = _convert(out, monkeypatch, 10**9)
+    slow = _stored_frame(out)
+    fast_state, fast_used = _convert(out, monkeypatch, 1)
+    assert fast_used == (1 if damage == "duplicate id" else 0)
+    assert fast_state.parts == slow_state.parts
+    assert_same_frame(_stored_frame(out), slow)
+    if damage == "duplicate id":
+        assert fast_state.rows == len(RUNS)
+    else:  # the store ends before the bad line; readers read the rest from runs.csv
+        assert fast_state.rows < len(RUNS)
