@@ -504,8 +504,18 @@ class BatchRuns(Sequence[tuple[int, RunSpec]]):
         """The runs whose ids are not in ``done``, in order (resume): a chunk of
         scenarios whose runs are all done is passed over without being built."""
         per_chunk = CHUNK_SCENARIOS
+        npl = len(self.planners)
+        mask_for = getattr(done, "mask_for", None)  # store.DoneRuns: a mask over positions
+        mask = mask_for(self) if callable(mask_for) else None
         for start in range(0, self.n_scenarios, per_chunk):
             stop = min(start + per_chunk, self.n_scenarios)
+            if mask is not None:
+                if mask[start * npl : stop * npl].all():
+                    continue
+                for k, (i, rs) in enumerate(self._scenario_runs(start, stop), start=start * npl):
+                    if not mask[k]:
+                        yield i, rs
+                continue
             if all(run_id(i, p) in done for i in range(start, stop) for p in self.planners):
                 continue
             for i, rs in self._scenario_runs(start, stop):

@@ -60,10 +60,12 @@ all go through them, so they agree on every row.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
 import logging
+import os
 import platform
 from collections.abc import Container, Iterator
 from collections.abc import Set as AbstractSet
@@ -340,12 +342,12 @@ def repair_runs(out_dir: Path, *, state: StoreState | None = None) -> list[Dropp
     if state is None:
         state = store.current_state(Path(out_dir))
     skip = 0 if state is None else state.covered
-    with path.open("rb") as fh:
-        prefix = fh.read(skip)
+    with path.open("rb") as fh:  # the store's range is not read (only copied on a rewrite)
+        header_bytes = fh.read(state.header_end) if state is not None else b""
+        fh.seek(skip)
         text = fh.read().decode("utf-8", errors="replace")
     if state is not None:
-        header_text = prefix[: state.header_end].decode("utf-8", errors="replace")
-        lines = [header_text, *_records(text)]
+        lines = [header_bytes.decode("utf-8", errors="replace"), *_records(text)]
     else:
         lines = _records(text)
     if not lines:
@@ -360,7 +362,7 @@ def repair_runs(out_dir: Path, *, state: StoreState | None = None) -> list[Dropp
             f"out: {path} has other columns than this version writes (see docs/results-schema.md)"
         )
     types_ = column_types()
-    kept = [prefix if state is not None else lines[0].encode("utf-8")]
+    kept = [lines[0].encode("utf-8")] if state is None else []
     dropped: list[DroppedRow] = []
     seen: Any = set() if state is None else store.stored_ids(Path(out_dir), state)
     first = 2 if state is None else 2 + state.records
@@ -383,7 +385,10 @@ def repair_runs(out_dir: Path, *, state: StoreState | None = None) -> list[Dropp
         run_id = cells[0] if cells and header[0] == "run_id" else ""
         dropped.append(DroppedRow(number, run_id, reason))
     if dropped:
-        write_atomic(path, b"".join(kept))  # the store's range is kept byte for byte
+        if state is None:
+            write_atomic(path, b"".join(kept))
+        else:  # the store's range copied byte for byte, then the kept lines
+            _rewrite_after(path, skip, b"".join(kept))
         for d in dropped:
             log.warning(
                 "%s: line %d (run %s) dropped, to be run again: %s",
@@ -393,6 +398,29 @@ def repair_runs(out_dir: Path, *, state: StoreState | None = None) -> list[Dropp
                 d.reason,
             )
     return dropped
+
+
+def _rewrite_after(path: Path, keep: int, tail: bytes) -> None:
+    """Rewrite ``path`` atomically as its first ``keep`` bytes (copied, not held) and then
+    ``tail``."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with path.open("rb") as src, tmp.open("wb") as dst:
+            left = keep
+            while left > 0:
+                block = src.read(min(left, 1 << 22))
+                if not block:
+                    break
+                dst.write(block)
+                left -= len(block)
+            dst.write(tail)
+            dst.flush()
+            os.fsync(dst.fileno())
+        tmp.replace(path)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise os_error_with_path(exc, path) from exc
 
 
 def open_results_dir(out_dir: Path, spec: BatchSpec, n_runs: int) -> AbstractSet[str]:

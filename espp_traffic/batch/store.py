@@ -457,8 +457,9 @@ def stored_ids(out_dir: Path, state: StoreState) -> _Seen:
     return _Seen(index, runs, state.rows, set(state.other_ids))
 
 
-#: bytes of runs.csv converted at a time (whole lines)
-BLOCK_BYTES = 1 << 25
+#: bytes of runs.csv converted at a time (whole lines; about 6,000 rows of the traffic
+#: study, whose cells as Python objects take some 60 MB while the block is converted)
+BLOCK_BYTES = 1 << 22
 #: a block of at least this many lines goes through the columnar path (:func:`_fast_block`)
 FAST_MIN_LINES = 2048
 
@@ -864,3 +865,9 @@ class DoneRuns(Set[str]):
 
     def __len__(self) -> int:
         return int(self.mask.sum()) + len(self.other)
+
+    def mask_for(self, runs: BatchRuns) -> np.ndarray | None:
+        """The done mask over ``runs``' positions when ``runs`` is this batch (the same
+        spec), else ``None`` (``BatchRuns.iter_missing`` then asks id by id)."""
+        same = runs is self.runs or (len(runs) == len(self.runs) and runs.spec == self.runs.spec)
+        return self.mask if same else None
