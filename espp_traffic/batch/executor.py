@@ -720,6 +720,7 @@ def run_batch(
     """
     from espp_traffic.batch.sampling import BatchRuns
     from espp_traffic.batch.sink import RunsWriter, append_events, open_results_dir, write_trace
+    from espp_traffic.batch.store import count_done
 
     if not isinstance(spec, BatchSpec):
         spec = load_spec(spec)
@@ -734,7 +735,7 @@ def run_batch(
     if runs is None:
         runs = BatchRuns(spec)  # built on demand, never held whole
     existing = open_results_dir(out, spec, len(runs))
-    skipped = sum(runs.index_of(rid) is not None for rid in existing)
+    skipped = count_done(runs, existing)  # the run index's mask, not every id
     n_todo = len(runs) - skipped
     todo = runs.iter_missing(existing)
     if run_fn is None:

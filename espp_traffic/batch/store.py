@@ -55,7 +55,7 @@ import json
 import logging
 import os
 import zlib
-from collections.abc import Iterator, Set
+from collections.abc import Container, Iterable, Iterator, Set
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -871,3 +871,15 @@ class DoneRuns(Set[str]):
         spec), else ``None`` (``BatchRuns.iter_missing`` then asks id by id)."""
         same = runs is self.runs or (len(runs) == len(self.runs) and runs.spec == self.runs.spec)
         return self.mask if same else None
+
+
+def count_done(runs: Any, done: Container[str] | Iterable[str]) -> int:
+    """How many runs of ``runs`` (a batch's run source) ``done`` holds: the mask's count
+    for :class:`DoneRuns` of the same batch, else one id at a time."""
+    from espp_traffic.batch.sampling import BatchRuns
+
+    if isinstance(done, DoneRuns) and isinstance(runs, BatchRuns):
+        mask = done.mask_for(runs)
+        if mask is not None:
+            return int(mask.sum())
+    return sum(runs.index_of(rid) is not None for rid in done)  # type: ignore[union-attr]

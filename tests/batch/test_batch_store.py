@@ -305,6 +305,7 @@ def test_resume_gives_the_done_runs_from_the_index(tmp_path: Path) -> None:
     assert "s00000-cpf_cs" in done and "s00001-cpf_cs" not in done and "nope" not in done
     runs = BatchRuns(SPEC)
     assert list(runs.iter_missing(done)) == list(runs.iter_missing(expected))
+    assert st.count_done(runs, done) == st.count_done(runs, expected) == len(expected)
 
 
 def test_resume_checks_only_the_lines_after_the_store(tmp_path: Path) -> None:
