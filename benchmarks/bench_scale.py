@@ -348,7 +348,8 @@ def _table(report: dict[str, Any]) -> str:
     lines = [
         "# Scale",
         "",
-        f"The traffic study's spec scaled to n runs (Latin hypercube, 4 planners); rows "
+        f"The traffic study's spec scaled to n runs (Latin hypercube, 4 planners and 2 "
+        "reference drivers, n rounded down to whole scenarios); rows "
         f"synthesised from `docs/results/traffic-study/runs.csv`. {report['machine']}; load "
         f"average before {report['load_before']}, after {report['load_after']}. Written by "
         "`benchmarks/bench_scale.py` (each case a fresh subprocess; memory is its peak "
@@ -496,6 +497,15 @@ def main() -> int:
             results[name] = by_n
             report.setdefault("carried", []).append(name)
             report["exponents"][name] = previous.get("exponents", {}).get(name)
+        elif name in results and set(by_n) - set(results[name]):  # sizes not run this time
+            merged = {n: by_n[n] for n in by_n if n not in results[name]}
+            results[name] = dict(
+                sorted({**merged, **results[name]}.items(), key=lambda x: int(x[0]))
+            )
+            report["exponents"][name] = _exponent(
+                {int(n): r["seconds"] for n, r in results[name].items()}
+            )
+    report["sizes"] = sorted({int(n) for by_n in results.values() for n in by_n})
     if args.dask:
         report["dask"] = dask_case(2000)
     elif "dask" in previous:  # the Dask section as the last --dask run wrote it
@@ -529,7 +539,8 @@ def _verdicts(report: dict[str, Any]) -> tuple[dict[str, str], list[dict[str, st
         "expand": "with resume: <= 10 s, <= 500 MB",
         "store_build": "(once for a folder written without a store; a batch's writer spreads it)",
         "resume": "with expand: <= 10 s, <= 500 MB",
-        "stats": "<= 20 s, <= 1 GB",
+        "stats": "<= 20 s, <= 1 GB (its peak holds the typed rows, in memory before the "
+        "clock; the computation is the part above base)",
         "stats_before": "(the code this replaced)",
         "write_statistics": "<= 20 s, <= 1 GB (includes the reader)",
         "lookup": "(the slower of a known and an unknown id) unknown id <= 50 ms",

@@ -400,6 +400,17 @@ def repair_runs(out_dir: Path, *, state: StoreState | None = None) -> list[Dropp
     return dropped
 
 
+def _has_rows(path: Path) -> bool:
+    """``path`` holds a line after its header (read until a second newline, not whole)."""
+    newlines = 0
+    with path.open("rb") as fh:
+        while block := fh.read(1 << 16):
+            newlines += block.count(b"\n")
+            if newlines > 1:
+                return True
+    return False
+
+
 def _rewrite_after(path: Path, keep: int, tail: bytes) -> None:
     """Rewrite ``path`` atomically as its first ``keep`` bytes (copied, not held) and then
     ``tail``."""
@@ -450,7 +461,7 @@ def open_results_dir(out_dir: Path, spec: BatchSpec, n_runs: int) -> AbstractSet
     manifest_path = out_dir / MANIFEST_JSON
     runs_path = out_dir / RUNS_CSV
     digest = spec_hash(spec)
-    has_runs = runs_path.is_file() and runs_path.read_bytes().count(b"\n") > 1
+    has_runs = runs_path.is_file() and _has_rows(runs_path)
     if manifest_path.is_file():
         try:
             old = check_manifest(out_dir).get("spec_hash")
