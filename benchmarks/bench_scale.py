@@ -469,9 +469,8 @@ def main() -> int:
             folder = Path(tempfile.mkdtemp(prefix=f"bench-scale-{n}-"))
             synthesise(folder, n)
             if "store_build" not in here:  # the store a batch's writer leaves, untimed
-                from espp_traffic.batch.store import sync_store
-
-                sync_store(folder)
+                # (in a subprocess: a child started later inherits this one's peak memory)
+                _subprocess("store_build", n, folder, None)
         try:
             for name in here:
                 print(f"{name} at {n:,} ...", file=sys.stderr, flush=True)

@@ -514,6 +514,7 @@ class RunsWriter:
 
         self.sync_rows = SYNC_ROWS if sync_rows is None else sync_rows
         self._unsynced = 0
+        self._state: StoreState | None = None  # the last update's (the file appended since)
         self.path = Path(out_dir) / RUNS_CSV
         new = not self.path.exists() or self.path.stat().st_size == 0
         self.checked = True
@@ -542,7 +543,7 @@ class RunsWriter:
         from espp_traffic.batch.store import sync_store
 
         self._unsynced = 0
-        sync_store(self.path.parent)
+        self._state = sync_store(self.path.parent, after=self._state)
 
     def _append(self, row: dict[str, Any]) -> None:
         if self.older:

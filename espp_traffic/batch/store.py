@@ -654,7 +654,25 @@ def _fast_block(
     return pa.Table.from_arrays(arrays, schema=arrow_schema()), lines
 
 
-def sync_store(out_dir: Path, *, state: StoreState | None = None) -> StoreState | None:
+def _still_matches(path: Path, last: StoreState) -> StoreState | None:
+    """``last`` (what this process's previous :func:`sync_store` returned) when
+    ``runs.csv`` was only appended to since: its header and last part's bytes unchanged
+    (their CRC-32), the file no shorter; ``None`` otherwise."""
+    with path.open("rb") as fh:
+        if os.fstat(fh.fileno()).st_size < last.covered:
+            return None
+        if _crc_range(fh, 0, last.header_end) != last.header_crc:
+            return None
+        if last.parts:
+            part = last.parts[-1]
+            if _crc_range(fh, part.start, part.end) != part.crc:
+                return None
+    return last
+
+
+def sync_store(
+    out_dir: Path, *, state: StoreState | None = None, after: StoreState | None = None
+) -> StoreState | None:
     """Bring ``runs.store/`` up to date with ``runs.csv`` and return its state.
 
     Parts that no longer match the file are removed; the lines after the store's
@@ -663,6 +681,12 @@ def sync_store(out_dir: Path, *, state: StoreState | None = None) -> StoreState 
     ``runs.csv`` with their rules). ``None`` when ``runs.csv`` has no complete header.
     A store that cannot be written (a read-only or full disk) is logged and left as
     it was; ``runs.csv`` is unaffected.
+
+    ``state``: :func:`current_state` as the caller just read it (the file unchanged
+    since), so that the file is not checked twice. ``after``: the state this process's
+    previous update returned, the file only appended to since
+    (:class:`~espp_traffic.batch.sink.RunsWriter`): then only the header and the last
+    part's range are checked, not every part's.
     """
     from espp_traffic.batch.columns import column_types
 
@@ -677,6 +701,8 @@ def sync_store(out_dir: Path, *, state: StoreState | None = None) -> StoreState 
     try:
         sdir = store_dir(out_dir)
         sdir.mkdir(exist_ok=True)
+        if state is None and after is not None:
+            state = _still_matches(path, after)
         if state is None:
             state = current_state(out_dir)
         if state is None or state.header != header or (state.dropped and state.other_ids):

@@ -511,3 +511,22 @@ def test_a_block_with_a_bad_line_is_converted_line_by_line(
         assert fast_state.rows == len(RUNS)
     else:  # the store ends before the bad line; readers read the rest from runs.csv
         assert fast_state.rows < len(RUNS)
+
+
+def test_a_writer_checks_the_last_part_between_its_updates(tmp_path: Path) -> None:
+    rows = all_rows()
+    out = tmp_path / "r"
+    open_results_dir(out, SPEC, len(RUNS))
+    with RunsWriter(out, sync_rows=5) as writer:
+        for r in rows[:20]:
+            writer.append(r)
+        # another program drops the last stored line while the writer is open
+        path = out / RUNS_CSV
+        lines = path.read_text(encoding="utf-8").splitlines(keepends=True)
+        path.write_text("".join(lines[:-1]), encoding="utf-8")
+        for r in rows[20:30]:
+            writer.append(r)
+    state = st.current_state(out)
+    assert state is not None and state.covered == (out / RUNS_CSV).stat().st_size
+    assert state.rows == 29
+    check_readers(out)
