@@ -599,7 +599,18 @@ def _verdicts(report: dict[str, Any]) -> tuple[dict[str, str], list[dict[str, st
             )
     if big in res.get("stats", {}):
         s = res["stats"][big]
-        add("statistics <= 20 s, <= 1 GB", s["seconds"], s["peak_mb"], 20.0, 1000.0)
+        add(
+            "statistics on rows already in memory <= 20 s, <= 1 GB",
+            s["seconds"],
+            s["peak_mb"],
+            20.0,
+            1000.0,
+        )
+        verdicts[-1]["measured"] += (
+            f" ({s['peak_mb'] - s['above_base_mb']:.0f} MB of it the typed rows held before "
+            f"the clock, {s['above_base_mb']:.0f} MB the computation; write_statistics below "
+            "reads the rows a chunk at a time)"
+        )
     if big in res.get("write_statistics", {}):
         s = res["write_statistics"][big]
         add(
