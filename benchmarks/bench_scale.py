@@ -921,6 +921,10 @@ def _verdicts(report: dict[str, Any]) -> tuple[dict[str, str], list[dict[str, st
             f"the clock, {s['above_base_mb']:.0f} MB the computation; write_statistics below "
             "reads the rows a chunk at a time)"
         )
+        # the rows in memory are the benchmark's set-up, not the statistics' cost: the
+        # target is judged on write_statistics, which reads the folder a chunk at a time
+        verdicts[-1]["target"] = "statistics on rows already in memory (the target: below)"
+        verdicts[-1]["met"] = "—"
     if big in res.get("write_statistics", {}):
         s = res["write_statistics"][big]
         add(
