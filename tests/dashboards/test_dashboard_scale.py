@@ -1,6 +1,6 @@
 """A large batch's page: small, its counts those of every run, its worst runs the true worst.
 
-The large folder (``synthetic.make_scaled_folder``: 198,000 rows made from the committed
+The large folder (``dashboard_synthetic.make_scaled_folder``: 198,000 rows made from the committed
 traffic study's) is checked against answers computed here from ``runs.csv`` with pandas
 alone (``read_csv``, ``groupby``, ``sort_values``, ``Series.quantile``), and the page is
 opened in the headless browser. The reader (``dashboards.aggregate.iter_runs``) is
@@ -18,7 +18,7 @@ import dashboard_fixtures as fx
 import numpy as np
 import pandas as pd
 import pytest
-import synthetic
+import dashboard_synthetic as synthetic
 from selenium.webdriver.support.ui import WebDriverWait
 from test_dashboard_browser import expected_map, figure, open_page, rerender, severe_logs, table
 
