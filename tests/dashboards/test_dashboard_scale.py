@@ -15,10 +15,10 @@ from pathlib import Path
 from typing import Any
 
 import dashboard_fixtures as fx
+import dashboard_synthetic as synthetic
 import numpy as np
 import pandas as pd
 import pytest
-import dashboard_synthetic as synthetic
 from selenium.webdriver.support.ui import WebDriverWait
 from test_dashboard_browser import expected_map, figure, open_page, rerender, severe_logs, table
 
