@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from synthetic import append_rows, append_text, open_folder, real_rows, template_lines
+from api_synthetic import append_rows, append_text, open_folder, real_rows, template_lines
 
 from api import live
 from api.live import CursorError, RunsFile, decode_cursor, split_records
@@ -239,7 +239,7 @@ SALTELLI = {
 
 
 def test_a_running_saltelli_job_gets_its_tables_without_the_sensitivity(tmp_path: Path) -> None:
-    from synthetic import running_job
+    from api_synthetic import running_job
 
     from api import results
     from api.core.config import Settings

@@ -21,7 +21,7 @@ from typing import Any
 import httpx
 import pytest
 from api_server import Server
-from synthetic import append_text, open_folder, running_job, template_lines
+from api_synthetic import append_text, open_folder, running_job, template_lines
 
 from api.store import JobStore
 from espp_traffic.batch import write_statistics
