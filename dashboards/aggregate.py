@@ -6,8 +6,10 @@ at most ``chunk_rows`` rows, read by the batch layer's rules
 out, the ``record_crc32`` check of every line, cells typed from ``RunResult``'s
 column types, a cell that does not parse a ``ValueError`` naming the file, the run
 id and the column, the first row of a duplicate run id kept, a column missing from
-an older file filled with its default). Reading a folder from another store means
-replacing this one function.
+an older file filled with its default). A folder with a current columnar store
+(:mod:`espp_traffic.batch.store`, written by every batch) is read from it by
+:func:`espp_traffic.batch.sink.iter_runs`; a folder without one (the committed
+studies) is parsed here, a block of records at a time by pandas' C parser.
 
 :class:`RunsDigest` takes the chunks one by one and keeps what the page needs, in
 memory that grows at most linearly with the runs (a few numeric columns per run):
@@ -35,6 +37,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from espp_traffic.batch import sink, store
 from espp_traffic.batch.sink import RECORD_CHECK, RUNS_CSV, ColumnType, column_types
 from espp_traffic.schema import metric_columns
 
@@ -171,6 +174,11 @@ def iter_runs(results_dir: Path, chunk_rows: int = READ_CHUNK_ROWS) -> Iterator[
     """
     if chunk_rows < 1:
         raise ValueError(f"chunk_rows: must be at least 1, got {chunk_rows}")
+    if store.current_state(Path(results_dir)) is not None:
+        # a folder a batch wrote has its columnar copy: the batch layer reads it a row
+        # group at a time (and the lines after its range by the same rules as below)
+        yield from sink.iter_runs(Path(results_dir), chunk_rows)
+        return
     path = Path(results_dir) / RUNS_CSV
     if not path.is_file():
         raise ValueError(f"{path}: required file is missing")

@@ -24,7 +24,7 @@ from test_dashboard_browser import expected_map, figure, open_page, rerender, se
 
 from dashboards import aggregate, build
 from dashboards.build import build_dashboard, load_results
-from espp_traffic.batch import sink
+from espp_traffic.batch import sink, store
 from espp_traffic.schema import metric_columns
 
 N_LARGE = 198_000
@@ -165,6 +165,16 @@ def test_the_reader_reads_as_the_batch_layer_whatever_the_chunks() -> None:
     for rows in (777, 6000):
         got = pd.concat(aggregate.iter_runs(folder, rows), ignore_index=True)
         pd.testing.assert_frame_equal(got, want)
+
+
+def test_a_folder_with_its_columnar_store_reads_the_same_rows(tmp_path: Path) -> None:
+    folder = synthetic.make_scaled_folder(tmp_path / "r", 12_000)
+    without = pd.concat(aggregate.iter_runs(folder, 5_000), ignore_index=True)
+    assert store.current_state(folder) is None
+    assert store.sync_store(folder) is not None  # the copy a batch's writer keeps
+    with_store = pd.concat(aggregate.iter_runs(folder, 5_000), ignore_index=True)
+    pd.testing.assert_frame_equal(with_store, without)
+    pd.testing.assert_frame_equal(without, sink.read_runs(folder))
 
 
 def test_a_torn_record_is_refused_as_the_batch_layer_refuses_it(tmp_path: Path) -> None:
