@@ -6,8 +6,9 @@ contract, ``docs/results-schema.md``):
 - ``runs.csv`` (required): one row per run, columns ``RunResult.columns()``
   plus ``scenario_index``;
 - ``summary.csv`` and ``comparison.csv``: a missing file is recomputed from
-  ``runs.csv`` with the batch layer's ``write_statistics`` in a scratch folder
-  (the results folder itself is never written to);
+  ``runs.csv`` (and its columnar store, when current) with the batch layer's
+  ``compute_statistics`` and written to a scratch folder (the results folder itself
+  is never written to);
 - ``manifest.json`` (optional): batch name, planner order, swept parameters,
   versions;
 - ``traces/<run_id>.csv`` (optional): time series of single runs.
@@ -123,9 +124,9 @@ from espp_traffic.batch import sink
 from espp_traffic.batch.sink import RUNS_CSV
 from espp_traffic.batch.stats import (
     QUANTILES,
+    compute_statistics,
     summary_columns,
     wilson_interval,
-    write_statistics,
 )
 from espp_traffic.paper import SPEEDS_MPS as PAPER_SPEEDS_MPS
 from espp_traffic.schema import OUTCOMES as RUN_OUTCOMES
@@ -534,13 +535,15 @@ def read_trace(path: Path) -> dict[str, list[Any]]:
 
 
 def _recompute_statistics(results_dir: Path) -> tuple[Path, Path]:
-    """Write summary.csv/comparison.csv with the batch layer into a scratch folder."""
+    """summary.csv/comparison.csv as the batch layer's ``write_statistics`` writes them,
+    computed from the folder in place (its store read, nothing written there) and
+    written into a scratch folder."""
     scratch = Path(tempfile.mkdtemp(prefix="espp-dashboard-stats-"))
-    for name in ("runs.csv", "manifest.json"):
-        if (results_dir / name).is_file():
-            shutil.copy2(results_dir / name, scratch / name)
-    write_statistics(scratch)
-    return scratch / "summary.csv", scratch / "comparison.csv"
+    summary, comparison = compute_statistics(results_dir)
+    paths = scratch / "summary.csv", scratch / "comparison.csv"
+    summary.to_csv(paths[0], index=False, na_rep="")
+    comparison.to_csv(paths[1], index=False, na_rep="")
+    return paths
 
 
 # --------------------------------------------------------------------------- analysis

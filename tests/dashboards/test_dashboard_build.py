@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import tempfile
 from pathlib import Path
 
 import dashboard_fixtures as fx
@@ -359,21 +360,22 @@ def test_missing_statistics_are_recomputed_by_the_batch_layer(
 ) -> None:
     calls: list[Path] = []
 
-    def write_statistics(out_dir: Path) -> None:
+    def compute_statistics(out_dir: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
         out_dir = Path(out_dir)
         calls.append(out_dir)
         runs = pd.read_csv(out_dir / "runs.csv")
-        fx.summary_rows(runs, fx.PLANNERS).to_csv(out_dir / "summary.csv", index=False)
-        fx.comparison_rows(runs, fx.PLANNERS).to_csv(out_dir / "comparison.csv", index=False)
+        return fx.summary_rows(runs, fx.PLANNERS), fx.comparison_rows(runs, fx.PLANNERS)
 
-    monkeypatch.setattr(build, "write_statistics", write_statistics)
+    monkeypatch.setattr(build, "compute_statistics", compute_statistics)
     (batch.path / "summary.csv").unlink()
     (batch.path / "comparison.csv").unlink()
     before = sorted(p.name for p in batch.path.iterdir())
+    scratch_before = set(Path(tempfile.gettempdir()).glob("espp-dashboard-stats-*"))
 
     data = page_data(build_dashboard(batch.path, tmp_path / "page.html"))
-    assert len(calls) == 1 and calls[0] != batch.path
-    assert not calls[0].exists()  # the scratch folder is removed
+    assert calls == [batch.path]  # read in place
+    # written to a scratch folder, which is removed; the results folder is never written
+    assert set(Path(tempfile.gettempdir()).glob("espp-dashboard-stats-*")) <= scratch_before
     assert sorted(p.name for p in batch.path.iterdir()) == before
     all_rows = [r for r in data["summary"] if r["group"] == "all"]
     assert [r["n"] for r in all_rows] == [12, 12, 11]
@@ -384,12 +386,11 @@ def test_missing_statistics_are_recomputed_by_the_batch_layer(
 def test_a_summary_older_than_the_outcome_columns_is_recomputed(
     batch: fx.Batch, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    def write_statistics(out_dir: Path) -> None:
+    def compute_statistics(out_dir: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
         runs = pd.read_csv(Path(out_dir) / "runs.csv")
-        fx.summary_rows(runs, fx.PLANNERS).to_csv(Path(out_dir) / "summary.csv", index=False)
-        fx.comparison_rows(runs, fx.PLANNERS).to_csv(Path(out_dir) / "comparison.csv", index=False)
+        return fx.summary_rows(runs, fx.PLANNERS), fx.comparison_rows(runs, fx.PLANNERS)
 
-    monkeypatch.setattr(build, "write_statistics", write_statistics)
+    monkeypatch.setattr(build, "compute_statistics", compute_statistics)
     old = pd.read_csv(batch.path / "summary.csv")
     old.drop(columns=[c for c in old.columns if c.startswith("outcome_")]).to_csv(
         batch.path / "summary.csv", index=False
