@@ -945,10 +945,18 @@ def _verdicts(report: dict[str, Any]) -> tuple[dict[str, str], list[dict[str, st
     if big in res.get("dashboard", {}):
         d = res["dashboard"][big]
         ok = d["seconds"] <= 30.0 and d["page_mb"] <= 20.0
+        measured = f"{_fmt_s(d['seconds'])}, page {d['page_mb']:.1f} MB"
+        if big in res.get("write_statistics", {}):  # the synthesised folder has no tables
+            measured += (
+                " (the synthesised folder has no summary.csv, so the page computes the "
+                "statistics first, from the folder in place: write_statistics alone takes "
+                f"{_fmt_s(res['write_statistics'][big]['seconds'])} at this size, above; a "
+                "batch's own folder has its tables)"
+            )
         verdicts.append(
             {
                 "target": "dashboard <= 30 s, page <= 20 MB",
-                "measured": f"{_fmt_s(d['seconds'])}, page {d['page_mb']:.1f} MB",
+                "measured": measured,
                 "met": "yes" if ok else "no",
             }
         )
