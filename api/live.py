@@ -59,7 +59,6 @@ from espp_traffic.batch.sink import (
     MANIFEST_JSON,
     RECORD_CHECK,
     RUNS_CSV,
-    column_types,
     record_check,
 )
 
@@ -383,18 +382,9 @@ def typed_rows(header: list[str], records: list[bytes], path: Path) -> list[dict
     them (record checks verified, missing later columns filled with their defaults).
 
     Raises ``ValueError`` naming the file, the run id and the column."""
-    from espp_traffic.batch.sink import _parse_cell
+    from espp_traffic.batch.sink import _parse_cell, header_plan
 
-    checked = bool(header) and header[-1] == RECORD_CHECK
-    names = header[:-1] if checked else header
-    types_ = column_types()
-    unknown = [c for c in names if c not in types_]
-    if unknown:
-        raise ValueError(f"{path}: unknown column(s): {', '.join(unknown)}")
-    required = [n for n, col in types_.items() if n not in names and col.default is None]
-    if required:
-        raise ValueError(f"{path}: missing column(s) without a default: {', '.join(required)}")
-    fill = {n: col.default for n, col in types_.items() if n not in names}
+    _, checked, types_, fill = header_plan(path, header)
     out = []
     for record in records:
         text = record.decode("utf-8")
@@ -435,23 +425,9 @@ def json_rows(header: list[str], records: list[bytes], path: Path) -> list[dict[
 
 def typed_frame(header: list[str], records: list[bytes], path: Path) -> Any:
     """Typed rows as a DataFrame with :func:`~espp_traffic.batch.sink.read_runs`'s dtypes."""
-    import pandas as pd
+    from espp_traffic.batch.store import frame_from_typed
 
-    rows = typed_rows(header, records, path)
-    columns: dict[str, Any] = {}
-    for name, col in column_types().items():
-        values = [r[name] for r in rows]
-        if col.kind == "float":
-            columns[name] = pd.Series(
-                [math.nan if v is None else v for v in values], dtype="float64"
-            )
-        elif col.kind == "int" and not col.nullable:
-            columns[name] = pd.Series(values, dtype="int64")
-        elif col.kind == "bool" and not col.nullable:
-            columns[name] = pd.Series(values, dtype="bool")
-        else:
-            columns[name] = pd.Series(values, dtype="object")
-    return pd.DataFrame(columns)
+    return frame_from_typed(typed_rows(header, records, path))
 
 
 # ---------------------------------------------------------------------- per job

@@ -191,14 +191,7 @@ def iter_runs(results_dir: Path, chunk_rows: int = READ_CHUNK_ROWS) -> Iterator[
         return
     header_text = first[1][0]
     header = next(csv.reader(io.StringIO(header_text)))
-    checked = bool(header) and header[-1] == RECORD_CHECK
-    names = header[:-1] if checked else header
-    unknown = [c for c in names if c not in types_]
-    if unknown:
-        raise ValueError(f"{path}: unknown column(s): {', '.join(unknown)}")
-    required = [n for n, col in types_.items() if n not in names and col.default is None]
-    if required:
-        raise ValueError(f"{path}: missing column(s) without a default: {', '.join(required)}")
+    names, checked, _, _ = sink.header_plan(path, header)
     seen: set[str] = set()
 
     fast_types = {

@@ -669,7 +669,7 @@ def _complete_text(path: Path) -> str:
     return text
 
 
-def _header_plan(
+def header_plan(
     path: Path, header: list[str]
 ) -> tuple[list[str], bool, dict[str, ColumnType], dict[str, str]]:
     """The columns of a ``runs.csv`` header (without the record check), whether lines
@@ -708,7 +708,7 @@ def _iter_checked(
         if first is None:  # killed before the header was flushed: no runs yet
             return
         raw_header = next(csv.reader(io.StringIO(first[1].decode("utf-8"))), [])
-        header, checked, types_, fill = _header_plan(path, raw_header)
+        header, checked, types_, fill = header_plan(path, raw_header)
         if start:
             records = iter_records(fh, start)
         seen = set() if seen is None else seen
@@ -812,7 +812,7 @@ def read_row_at(out_dir: Path, offset: int) -> dict[str, str]:
         if first is None or offset < len(first[1]):
             raise ValueError(f"{path}: byte {offset} is not the start of a row")
         raw_header = next(csv.reader(io.StringIO(first[1].decode("utf-8"))), [])
-        header, checked, types_, fill = _header_plan(path, raw_header)
+        header, checked, types_, fill = header_plan(path, raw_header)
         found = next(iter_records(fh, offset), None)
     if found is None:
         raise ValueError(f"{path}: no complete row at byte {offset}")
