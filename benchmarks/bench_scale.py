@@ -37,7 +37,9 @@ Cases
       line at its byte offset) for a known and an unknown id, best of 20 after one
       warm-up, with ``BatchRuns.by_id``'s own lookup.
     * ``dashboard``: ``dashboards.build.build_dashboard`` on the folder (time, peak
-      memory, page size).
+      memory, page size), with its tables as a batch leaves them (``summary.csv`` and
+      ``comparison.csv``: written by the ``write_statistics`` case before it, or
+      untimed when that case is not run).
 
 Usage: ``.venv/bin/python benchmarks/bench_scale.py [--sizes 10000,100000,1000000]
 [--cases ...] [--before c711532] [--dask]`` writes ``benchmarks/results/scale.json``
@@ -758,12 +760,16 @@ def main() -> int:
         folder = None
         here = [c for c in wanted if c not in READERS or n <= args.reader_max]
         here = [c for c in here if c != "dashboard" or n <= args.dashboard_max]
+        here.sort(key=CASES.index)  # write_statistics leaves the tables the dashboard reads
         if READERS & set(here):
             folder = Path(tempfile.mkdtemp(prefix=f"bench-scale-{n}-"))
             synthesise(folder, n)
             if "store_build" not in here:  # the store a batch's writer leaves, untimed
                 # (in a subprocess: a child started later inherits this one's peak memory)
                 _subprocess("store_build", n, folder, None)
+            if "dashboard" in here and "write_statistics" not in here:
+                # the tables a batch leaves at its end, untimed, as the store above
+                _subprocess("write_statistics", n, folder, None)
         try:
             for name in here:
                 print(f"{name} at {n:,} ...", file=sys.stderr, flush=True)
@@ -946,13 +952,6 @@ def _verdicts(report: dict[str, Any]) -> tuple[dict[str, str], list[dict[str, st
         d = res["dashboard"][big]
         ok = d["seconds"] <= 30.0 and d["page_mb"] <= 20.0
         measured = f"{_fmt_s(d['seconds'])}, page {d['page_mb']:.1f} MB"
-        if big in res.get("write_statistics", {}):  # the synthesised folder has no tables
-            measured += (
-                " (the synthesised folder has no summary.csv, so the page computes the "
-                "statistics first, from the folder in place: write_statistics alone takes "
-                f"{_fmt_s(res['write_statistics'][big]['seconds'])} at this size, above; a "
-                "batch's own folder has its tables)"
-            )
         verdicts.append(
             {
                 "target": "dashboard <= 30 s, page <= 20 MB",
