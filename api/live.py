@@ -382,7 +382,7 @@ def typed_rows(header: list[str], records: list[bytes], path: Path) -> list[dict
     them (record checks verified, missing later columns filled with their defaults).
 
     Raises ``ValueError`` naming the file, the run id and the column."""
-    from espp_traffic.batch.sink import _parse_cell, header_plan
+    from espp_traffic.batch.sink import header_plan, type_row
 
     _, checked, types_, fill = header_plan(path, header)
     out = []
@@ -399,19 +399,7 @@ def typed_rows(header: list[str], records: list[bytes], path: Path) -> list[dict
                     f"{path}: run {row.get('run_id', '?')}: its {RECORD_CHECK} does not match "
                     "(a torn or edited record); resuming the batch drops it and runs it again"
                 )
-        run_id = row.get("run_id", "")
-        typed: dict[str, Any] = {}
-        for name, col in types_.items():
-            cell = row[name] if name in row else fill[name]
-            try:
-                typed[name] = _parse_cell(cell, col)  # type: ignore[arg-type]
-            except ValueError as exc:
-                raise ValueError(
-                    f"{path}: run {run_id}, column {name}: {cell!r} is not {exc}"
-                ) from None
-        if not typed["planner"]:
-            raise ValueError(f"{path}: run {run_id}, column planner: empty")
-        out.append(typed)
+        out.append(type_row(path, row, types_, fill)[1])
     return out
 
 

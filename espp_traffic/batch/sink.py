@@ -690,6 +690,29 @@ def header_plan(
     return header, checked, types_, fill
 
 
+def type_row(
+    path: Path, row: dict[str, str], types_: dict[str, ColumnType], fill: dict[str, str]
+) -> tuple[dict[str, str], dict[str, Any]]:
+    """One row of ``runs.csv`` (its cells by column, ``types_`` and ``fill`` from
+    :func:`header_plan`): ``(cells with the missing columns filled, typed values)``.
+
+    Raises ``ValueError`` naming the file, the run id and the column of a cell that
+    does not parse, or an empty planner."""
+    run_id = row.get("run_id", "")
+    full = {name: row[name] if name in row else fill[name] for name in types_}
+    typed: dict[str, Any] = {}
+    for name, col in types_.items():
+        try:
+            typed[name] = _parse_cell(full[name], col)
+        except ValueError as exc:
+            raise ValueError(
+                f"{path}: run {run_id}, column {name}: {full[name]!r} is not {exc}"
+            ) from None
+    if not typed["planner"]:
+        raise ValueError(f"{path}: run {run_id}, column planner: empty")
+    return full, typed
+
+
 def _iter_checked(
     out_dir: Path, start: int = 0, seen: Any = None, first_line: int = 2
 ) -> Iterator[tuple[int, dict[str, str], dict[str, Any]]]:
@@ -737,17 +760,7 @@ def _iter_checked(
             if run_id in seen:
                 continue  # the first row of a run id wins
             seen.add(run_id)
-            full = {name: row[name] if name in row else fill[name] for name in types_}
-            typed: dict[str, Any] = {}
-            for name, col in types_.items():
-                try:
-                    typed[name] = _parse_cell(full[name], col)
-                except ValueError as exc:
-                    raise ValueError(
-                        f"{path}: run {run_id}, column {name}: {full[name]!r} is not {exc}"
-                    ) from None
-            if not typed["planner"]:
-                raise ValueError(f"{path}: run {run_id}, column planner: empty")
+            full, typed = type_row(path, row, types_, fill)
             yield offset, full, typed
 
 
